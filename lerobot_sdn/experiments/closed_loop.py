@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-CONDITIONS = ("base", "sdn_full", "sdn_grounding", "sdn_smoothness")
-"""Evaluation arms: the trained policy alone, and SDN with each of its stage settings."""
+CONDITIONS = ("base", "sdn_full", "sdn_grounding", "sdn_smoothness", "best_of_n_random")
+"""Evaluation arms: the trained policy alone, SDN with each of its stage settings, and the random best-of-N
+baseline (N candidates, one drawn uniformly: SDN's cost and spread of chunks without its criterion)."""
 
 
 def console_script(name: str) -> str:
@@ -161,9 +162,11 @@ def eval_command(spec: EvalSpec) -> list[str]:
         f"--seed={spec.seed}",
         f"--output_dir={spec.output_dir}",
     ]
+    if spec.condition == "best_of_n_random":
+        argv += ["--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random"]
+    elif spec.condition != "base":
+        argv += ["--policy.sdn.enable=true", f"--policy.sdn.stages={spec.condition.removeprefix('sdn_')}"]
     if spec.condition != "base":
-        stages = spec.condition.removeprefix("sdn_")
-        argv += ["--policy.sdn.enable=true", f"--policy.sdn.stages={stages}"]
         argv += [f"--policy.sdn.{key}={value}" for key, value in spec.sdn_flags.items()]
     return argv
 
