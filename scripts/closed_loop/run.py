@@ -62,32 +62,35 @@ def episodes(out_root: Path, condition: str) -> list[dict]:
     return sorted(rows, key=lambda row: row["episode_ix"])
 
 
-def paired_delta(base: list[dict], arm: list[dict], key: str) -> str:
-    """``arm - base`` of ``key``, paired per seed, with its 95% interval."""
+def paired_delta(base: list[dict], arm: list[dict], key: str, scale: float = 1.0, digits: int = 4) -> str:
+    """``arm - base`` of ``key`` (times ``scale``; booleans count as 0/1), paired per seed, with its 95%
+    interval."""
     if [row["episode_ix"] for row in arm] != [row["episode_ix"] for row in base]:
         raise ValueError("arms were evaluated on different episodes")
-    mean, low, high = paired_difference([row[key] for row in arm], [row[key] for row in base])
-    return f"{mean:+.4f} [{low:+.4f}, {high:+.4f}]"
+    mean, low, high = (scale * value for value in paired_difference(
+        [float(row[key]) for row in arm], [float(row[key]) for row in base]))
+    return f"{mean:+.{digits}f} [{low:+.{digits}f}, {high:+.{digits}f}]"
 
 
 def table(out_root: Path) -> str:
     """Markdown table of the conditions evaluated under ``out_root`` (deltas paired per seed with ``base``)."""
-    rows = ["| condition | episodes | success % [95% Wilson CI] | avg max reward | JerkRMS | ΔJerkRMS vs base [95% CI] "
-            "| ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] | avg max reward "
+            "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     runs = evaluated(out_root)
     for condition, overall in runs.items():
         metrics = overall["sdn_metrics"]
         low, high = metrics["pc_success_ci95"]
         wall = json.loads((out_root / condition / "run_meta.json").read_text())["wall_s"]
-        deltas = ["", ""]
+        deltas = ["", "", ""]
         if condition != "base" and "base" in runs:
             base, arm = episodes(out_root, "base"), episodes(out_root, condition)
-            deltas = [paired_delta(base, arm, "jerk_rms"), paired_delta(base, arm, "atv")]
+            deltas = [paired_delta(base, arm, "success", scale=100.0, digits=1),
+                      paired_delta(base, arm, "jerk_rms"), paired_delta(base, arm, "atv")]
         rows.append(
             f"| {condition} | {metrics['n_episodes']} | {metrics['pc_success']:.1f} [{low:.1f}, {high:.1f}] | "
-            f"{overall['avg_max_reward']:.2f} | {metrics['jerk_rms']:.4f} | {deltas[0]} | {metrics['atv']:.4f} | "
-            f"{deltas[1]} | {metrics['latency']['p50_ms']:.0f} | {wall:.0f} |"
+            f"{deltas[0]} | {overall['avg_max_reward']:.2f} | {metrics['jerk_rms']:.4f} | {deltas[1]} | "
+            f"{metrics['atv']:.4f} | {deltas[2]} | {metrics['latency']['p50_ms']:.0f} | {wall:.0f} |"
         )
     return "\n".join(rows)
 
