@@ -68,6 +68,10 @@ class TrainSpec:
     dataset_repo_id: str = "local/aloha_scripted"
     """The dataset's repo id (a name only; nothing is fetched or pushed)."""
 
+    init_checkpoint: Path | None = None
+    """Start from this checkpoint's weights (``lerobot-train --policy.path``; fresh optimizer, schedule and
+    normalisation statistics of ``dataset_root``) instead of random ones."""
+
 
 def train_command(spec: TrainSpec) -> list[str]:
     """``lerobot-train`` argv for ``spec``."""
@@ -75,7 +79,7 @@ def train_command(spec: TrainSpec) -> list[str]:
         console_script("lerobot-train"),
         f"--dataset.repo_id={spec.dataset_repo_id}",
         f"--dataset.root={spec.dataset_root}",
-        "--policy.type=smolvla",
+        "--policy.type=smolvla" if spec.init_checkpoint is None else f"--policy.path={spec.init_checkpoint}",
         f"--policy.vlm_model_name={Path(spec.vlm_dir).resolve()}",
         "--policy.load_vlm_weights=false",
         "--policy.freeze_vision_encoder=false",  # the VLM is random: train all of it
@@ -138,6 +142,9 @@ class EvalSpec:
     episode_length: int = 400
     """Control steps per episode (lerobot's aloha default)."""
 
+    n_action_steps: int | None = None
+    """Actions executed per chunk before replanning; ``None`` keeps the checkpoint's (its training value)."""
+
     sdn_flags: dict[str, str] = field(default_factory=lambda: {"corruption": "state"})
     """``--policy.sdn.<key>=<value>`` flags of the SDN conditions (ignored for ``base``)."""
 
@@ -162,6 +169,8 @@ def eval_command(spec: EvalSpec) -> list[str]:
         f"--seed={spec.seed}",
         f"--output_dir={spec.output_dir}",
     ]
+    if spec.n_action_steps is not None:
+        argv.append(f"--policy.n_action_steps={spec.n_action_steps}")
     if spec.condition == "best_of_n_random":
         argv += ["--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random"]
     elif spec.condition != "base":

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Closed-loop experiment driver: train a reduced SmolVLA, evaluate base vs SDN, tabulate (docs/closed_loop.md).
 
-    run.py train --dataset DIR --vlm DIR --out DIR [--steps N]
+    run.py train --dataset DIR --vlm DIR --out DIR [--steps N] [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...]
     run.py table --out DIR [--plot PNG]   # markdown table (and bar plot) of <DIR>/<condition>/eval_info.json
@@ -128,6 +128,10 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--steps", type=int, default=TrainSpec.steps)
     train.add_argument("--batch-size", type=int, default=TrainSpec.batch_size)
     train.add_argument("--save-freq", type=int, default=TrainSpec.save_freq)
+    train.add_argument("--lr", type=float, default=TrainSpec.lr)
+    train.add_argument("--warmup-steps", type=int, default=TrainSpec.warmup_steps)
+    train.add_argument("--init-checkpoint", type=Path, default=None,
+                       help="start from this .../pretrained_model instead of random weights")
     evaluate = sub.add_parser("eval")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
     evaluate.add_argument("--out", type=Path, required=True, help="one sub-folder per condition")
@@ -135,6 +139,8 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--n-episodes", type=int, default=EvalSpec.n_episodes)
     evaluate.add_argument("--seed", type=int, default=EvalSpec.seed)
     evaluate.add_argument("--batch-size", type=int, default=EvalSpec.batch_size)
+    evaluate.add_argument("--n-action-steps", type=int, default=None,
+                          help="actions executed per chunk (default: the checkpoint's)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
     evaluate.add_argument("--sdn", action="append", default=[], metavar="KEY=VALUE",
@@ -146,13 +152,15 @@ def main(argv: list[str] | None = None) -> None:
 
     if args.command == "train":
         spec = TrainSpec(args.dataset, args.vlm, args.out, steps=args.steps, batch_size=args.batch_size,
-                         save_freq=args.save_freq)
+                         save_freq=args.save_freq, lr=args.lr, warmup_steps=args.warmup_steps,
+                         init_checkpoint=args.init_checkpoint)
         print(f"trained in {run_logged(train_command(spec), args.out):.0f} s -> {args.out}")
     elif args.command == "eval":
         sdn_flags = dict(flag.split("=", 1) for flag in args.sdn) or {"corruption": "state"}
         for condition in args.conditions:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
-                            seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type)
+                            seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
+                            n_action_steps=args.n_action_steps)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
         print(table(args.out))
     else:

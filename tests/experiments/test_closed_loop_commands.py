@@ -39,3 +39,9 @@ def test_paired_difference_by_hand():
     assert abs(high - mean - 1.96 / 3**0.5) < 1e-12 and abs(mean - low - 1.96 / 3**0.5) < 1e-12
     with pytest.raises(ValueError, match="paired_difference"):
         paired_difference([1.0], [0.0])
+
+
+def test_replanning_interval_is_the_checkpoints_unless_set():
+    assert not [f for f in flags("base") if f.startswith("--policy.n_action_steps")]
+    spec = EvalSpec(Path("ckpt"), Path("out"), condition="sdn_full", n_action_steps=10)
+    assert "--policy.n_action_steps=10" in eval_command(spec)
