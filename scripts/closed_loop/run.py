@@ -74,9 +74,9 @@ def paired_delta(base: list[dict], arm: list[dict], key: str, scale: float = 1.0
 
 def table(out_root: Path) -> str:
     """Markdown table of the conditions evaluated under ``out_root`` (deltas paired per seed with ``base``)."""
-    rows = ["| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] | avg max reward "
-            "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    header = ("| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] | avg max reward "
+              "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |")
+    rows = [header, "|---|---|---|---|---|---|---|---|---|---|---|"]
     runs = evaluated(out_root)
     for condition, overall in runs.items():
         metrics = overall["sdn_metrics"]

@@ -10,10 +10,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import torch
-from safetensors.torch import load_file
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from record_expert_dataset import IMAGE_KEY, STATE_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
+from safetensors.torch import load_file
 
 from lerobot_sdn.experiments.closed_loop import EvalSpec, TrainSpec, eval_command, train_command
 
@@ -48,12 +47,14 @@ def test_demos_train_and_evaluate_with_and_without_sdn(tmp_path):
     checkpoint = tmp_path / "train" / "checkpoints" / "000002" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "smolvla"
 
-    # Continued training starts from the checkpoint's weights: at learning rate 0 they come out unchanged.
-    resumed = replace(train, output_dir=tmp_path / "resumed", steps=1, save_freq=1, lr=0.0, init_checkpoint=checkpoint)
+    # Continued training starts from the checkpoint's weights: one step at a negligible learning rate leaves
+    # them where they were (a fresh random init would differ by the init's scale).
+    resumed = replace(train, output_dir=tmp_path / "resumed", steps=1, save_freq=1, lr=1e-12, init_checkpoint=checkpoint)
     run(train_command(resumed))
     before = load_file(checkpoint / "model.safetensors")
     after = load_file(tmp_path / "resumed" / "checkpoints" / "000001" / "pretrained_model" / "model.safetensors")
-    assert before.keys() == after.keys() and all(torch.equal(before[key], after[key]) for key in before)
+    assert before.keys() == after.keys()
+    assert max((before[key].float() - after[key].float()).abs().max().item() for key in before) < 1e-6
 
     for condition in ("base", "sdn_full"):
         spec = EvalSpec(checkpoint, tmp_path / condition, condition=condition, height=24, width=32, n_episodes=1,
