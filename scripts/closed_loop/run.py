@@ -74,7 +74,8 @@ def paired_delta(base: list[dict], arm: list[dict], key: str, scale: float = 1.0
 
 def table(out_root: Path) -> str:
     """Markdown table of the conditions evaluated under ``out_root`` (deltas paired per seed with ``base``)."""
-    header = ("| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] | avg max reward "
+    header = ("| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] (seeds won/lost) "
+              "| avg max reward "
               "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |")
     rows = [header, "|---|---|---|---|---|---|---|---|---|---|---|"]
     runs = evaluated(out_root)
@@ -85,7 +86,9 @@ def table(out_root: Path) -> str:
         deltas = ["", "", ""]
         if condition != "base" and "base" in runs:
             base, arm = episodes(out_root, "base"), episodes(out_root, condition)
-            deltas = [paired_delta(base, arm, "success", scale=100.0, digits=1),
+            won = sum(a["success"] and not b["success"] for a, b in zip(arm, base))
+            lost = sum(b["success"] and not a["success"] for a, b in zip(arm, base))
+            deltas = [f"{paired_delta(base, arm, 'success', scale=100.0, digits=1)} (+{won}/-{lost} seeds)",
                       paired_delta(base, arm, "jerk_rms"), paired_delta(base, arm, "atv")]
         rows.append(
             f"| {condition} | {metrics['n_episodes']} | {metrics['pc_success']:.1f} [{low:.1f}, {high:.1f}] | "
@@ -96,7 +99,8 @@ def table(out_root: Path) -> str:
 
 
 def plot(out_root: Path, png: Path) -> None:
-    """Success rate with its Wilson interval, and mean JerkRMS, per condition."""
+    """Per condition: success rate with its Wilson interval; JerkRMS and ATV change against ``base``, paired
+    per seed, with their 95% intervals."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -107,15 +111,21 @@ def plot(out_root: Path, png: Path) -> None:
     success = [runs[n]["sdn_metrics"]["pc_success"] for n in names]
     ci = [runs[n]["sdn_metrics"]["pc_success_ci95"] for n in names]
     errors = [[s - low for s, (low, _) in zip(success, ci)], [high - s for s, (_, high) in zip(success, ci)]]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
-    left.bar(names, success, yerr=errors, capsize=4)
-    left.set_ylabel("success % (95% Wilson CI)")
-    right.bar(names, [runs[n]["sdn_metrics"]["jerk_rms"] for n in names])
-    right.set_ylabel("JerkRMS (executed actions)")
-    for axis in (left, right):
+    panels = plt.subplots(1, 3, figsize=(13, 3.4))[1]
+    panels[0].bar(names, success, yerr=errors, capsize=4)
+    panels[0].set_ylabel("success % (95% Wilson CI)")
+    arms = [n for n in names if n != "base"]
+    base = episodes(out_root, "base")
+    for axis, key in zip(panels[1:], ("jerk_rms", "atv")):
+        deltas = [paired_difference([r[key] for r in episodes(out_root, n)], [r[key] for r in base]) for n in arms]
+        means = [mean for mean, _, _ in deltas]
+        axis.bar(arms, means, yerr=[[m - lo for m, lo, _ in deltas], [hi - m for m, _, hi in deltas]], capsize=4)
+        axis.axhline(0.0, color="black", linewidth=0.8)
+        axis.set_ylabel(f"Δ{'JerkRMS' if key == 'jerk_rms' else 'ATV'} vs base (95% CI)")
+    for axis in panels:
         axis.tick_params(axis="x", rotation=20)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    panels[0].figure.tight_layout()
+    panels[0].figure.savefig(png, dpi=110)
 
 
 def main(argv: list[str] | None = None) -> None:
