@@ -32,6 +32,7 @@ IMAGE_KEY = "observation.images.top"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
 
+
 @dataclass
 class RecordingSummary:
     """What ``record_expert_dataset`` wrote (also saved as ``<root>/expert_recording.json``)."""

@@ -79,13 +79,14 @@ def table(out_root: Path) -> str:
               "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |")
     rows = [header, "|---|---|---|---|---|---|---|---|---|---|---|"]
     runs = evaluated(out_root)
+    base = episodes(out_root, "base") if "base" in runs else None
     for condition, overall in runs.items():
         metrics = overall["sdn_metrics"]
         low, high = metrics["pc_success_ci95"]
         wall = json.loads((out_root / condition / "run_meta.json").read_text())["wall_s"]
         deltas = ["", "", ""]
-        if condition != "base" and "base" in runs:
-            base, arm = episodes(out_root, "base"), episodes(out_root, condition)
+        if condition != "base" and base is not None:
+            arm = episodes(out_root, condition)
             won = sum(a["success"] and not b["success"] for a, b in zip(arm, base))
             lost = sum(b["success"] and not a["success"] for a, b in zip(arm, base))
             deltas = [f"{paired_delta(base, arm, 'success', scale=100.0, digits=1)} (+{won}/-{lost} seeds)",
@@ -114,12 +115,12 @@ def plot(out_root: Path, png: Path) -> None:
     panels = plt.subplots(1, 3, figsize=(13, 3.4))[1]
     panels[0].bar(names, success, yerr=errors, capsize=4)
     panels[0].set_ylabel("success % (95% Wilson CI)")
-    arms = [n for n in names if n != "base"]
     base = episodes(out_root, "base")
+    arms = {n: episodes(out_root, n) for n in names if n != "base"}
     for axis, key in zip(panels[1:], ("jerk_rms", "atv")):
-        deltas = [paired_difference([r[key] for r in episodes(out_root, n)], [r[key] for r in base]) for n in arms]
+        deltas = [paired_difference([r[key] for r in rows], [r[key] for r in base]) for rows in arms.values()]
         means = [mean for mean, _, _ in deltas]
-        axis.bar(arms, means, yerr=[[m - lo for m, lo, _ in deltas], [hi - m for m, _, hi in deltas]], capsize=4)
+        axis.bar(list(arms), means, yerr=[[m - lo for m, lo, _ in deltas], [hi - m for m, _, hi in deltas]], capsize=4)
         axis.axhline(0.0, color="black", linewidth=0.8)
         axis.set_ylabel(f"Δ{'JerkRMS' if key == 'jerk_rms' else 'ATV'} vs base (95% CI)")
     for axis in panels:
