@@ -26,7 +26,12 @@ def mask_key(image_key: str) -> str:
 
 
 def zero_fill_objects(batch: dict, image_keys: Iterable[str]) -> dict:
-    """Copy of ``batch`` whose camera images are zero where their object masks are set."""
+    """Copy of ``batch`` whose camera images are zero where their object masks are set.
+
+    An image is ``(B, 3, H, W)``, or ``(B, T, 3, H, W)`` for a policy that reads ``T`` past frames (Diffusion
+    Policy's observation history); its mask has the same leading dims with one channel, one mask per frame
+    (the channel dim may be left out).
+    """
     image_keys = list(image_keys)
     missing = [mask_key(k) for k in image_keys if mask_key(k) not in batch]
     if missing:
@@ -38,11 +43,12 @@ def zero_fill_objects(batch: dict, image_keys: Iterable[str]) -> dict:
     negative = dict(batch)
     for key in image_keys:
         image, mask = batch[key], batch[mask_key(key)]
-        if mask.ndim == 3:
-            mask = mask[:, None]
-        if mask.ndim != 4 or mask.shape[1] != 1 or mask.shape[0] != image.shape[0] or mask.shape[2:] != image.shape[2:]:
-            raise ValueError(f"{mask_key(key)} has shape {tuple(mask.shape)}; expected (B, 1, H, W) = "
-                             f"({image.shape[0]}, 1, {image.shape[2]}, {image.shape[3]}) to match {key}")
+        if mask.ndim == image.ndim - 1:
+            mask = mask.unsqueeze(-3)
+        expected = (*image.shape[:-3], 1, *image.shape[-2:])
+        if tuple(mask.shape) != expected:
+            raise ValueError(f"{mask_key(key)} has shape {tuple(mask.shape)}; expected {expected} (one channel, "
+                             f"the leading dims and H, W of {key} {tuple(image.shape)})")
         negative[key] = image * (mask.to(image.device) == 0).to(image.dtype)
     return negative
 

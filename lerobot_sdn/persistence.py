@@ -77,7 +77,7 @@ def install_sidecar_loading() -> None:
             return config
         sidecar = find_sdn_config(pretrained_name_or_path, **_hub_kwargs(kwargs))
         config.sdn = load_sdn_config(sidecar, kwargs.get("cli_overrides") or [])
-        config.sdn.horizons(config.chunk_size, config.n_action_steps)
+        config.sdn_horizons()
         return config
 
     from_pretrained._sdn_sidecar = True  # type: ignore[attr-defined]

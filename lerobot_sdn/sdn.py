@@ -96,8 +96,7 @@ class SelectedDiffusionNoise:
         """
         start = time.perf_counter()
         sdn = self.policy_config.sdn
-        grounding_horizon, smoothness_horizon = sdn.horizons(self.policy_config.chunk_size,
-                                                             self.policy_config.n_action_steps)
+        grounding_horizon, smoothness_horizon = self.policy_config.sdn_horizons()
         b = _batch_size(batch)
         expected = self.noise_shape(b)
         device = next(v.device for v in batch.values() if isinstance(v, Tensor))

@@ -8,6 +8,11 @@ chosen camera resolution and every step is written as one frame (``observation.i
 Failed seeds are skipped and reported. Seeds start at ``--first-seed`` (default 100000), far from
 lerobot-eval's (``--seed``, default 1000, one per episode), so evaluation scenes are unseen. No hub access.
 
+``--decoy-share S`` (TransferCube) makes a share ``S`` of the episodes, spread evenly (episode ``k`` is a decoy
+when ``floor((k + 1) S) > floor(k S)``), decoy demonstrations: the expert's motion aimed at
+``scripted_expert.decoy_target(seed)``, drawn independently of the cube, which stays where the seed put it.
+The other episodes are the same expert episodes (same seeds) as without decoys.
+
     MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 .venv/bin/python scripts/record_expert_dataset.py \
         --root outputs/closed_loop/datasets/tc_120x160 --episodes 50 --task AlohaTransferCube-v0 \
         --height 120 --width 160
@@ -26,7 +31,7 @@ from gym_aloha.constants import FPS, JOINTS
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sdn.envs.aloha_fast import GYM_TASKS, TASK_DESCRIPTIONS, FastAlohaEnv
-from lerobot_sdn.envs.scripted_expert import joint_trajectory, load_mocap_model, replay_rewards
+from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, load_mocap_model, replay_rewards
 
 IMAGE_KEY = "observation.images.top"
 STATE_KEY = "observation.state"
@@ -47,6 +52,14 @@ class RecordingSummary:
     seeds: list[int]
     skipped_seeds: list[int]
     seconds: float
+    decoy_share: float = 0.0
+    decoy_targets: dict[int, list[float]] | None = None
+    """Seed -> decoy target (x, y, z) of the decoy episodes."""
+
+
+def is_decoy_episode(index: int, share: float) -> bool:
+    """Whether episode ``index`` is a decoy when a share ``share`` of the episodes are, spread evenly."""
+    return int((index + 1) * share) > int(index * share)
 
 
 def dataset_features(height: int, width: int) -> dict:
@@ -70,6 +83,7 @@ def record_expert_dataset(
     first_seed: int = 100_000,
     max_failures: int = 10,
     use_videos: bool = False,
+    decoy_share: float = 0.0,
 ) -> RecordingSummary:
     """Write ``episodes`` successful expert episodes to a new LeRobotDataset at ``root`` (must not exist).
 
@@ -79,6 +93,10 @@ def record_expert_dataset(
         raise ValueError(f"gym_task must be one of {sorted(GYM_TASKS)}, got {gym_task!r}")
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not 0.0 <= decoy_share < 1.0:
+        raise ValueError(f"decoy_share must be in [0, 1), got {decoy_share}")
+    if decoy_share and gym_task != "AlohaTransferCube-v0":
+        raise ValueError("decoy demonstrations exist for AlohaTransferCube-v0 only")
     task_name = GYM_TASKS[gym_task]
     instruction = instruction or TASK_DESCRIPTIONS[task_name]
     start = time.perf_counter()
@@ -89,11 +107,14 @@ def record_expert_dataset(
     env = FastAlohaEnv(task=task_name, obs_type="pixels_agent_pos", observation_height=height,
                        observation_width=width)
     mocap_model = load_mocap_model(task_name)
-    seeds, skipped = [], []
+    seeds, skipped, decoys = [], [], {}
     seed = first_seed
     while len(seeds) < episodes:
-        actions = joint_trajectory(task_name, seed, mocap_model).astype(np.float32)
-        if not (replay_rewards(task_name, seed, actions) == 4).any():
+        decoy = decoy_target(seed) if is_decoy_episode(len(seeds), decoy_share) else None
+        actions = joint_trajectory(task_name, seed, mocap_model, plan_poses=decoy).astype(np.float32)
+        if decoy is not None:
+            decoys[seed] = decoy[:3].tolist()
+        elif not (replay_rewards(task_name, seed, actions) == 4).any():
             skipped.append(seed)
             if len(skipped) >= max_failures:
                 raise RuntimeError(f"scripted expert failed on {len(skipped)} seeds: {skipped}")
@@ -115,7 +136,7 @@ def record_expert_dataset(
     summary = RecordingSummary(
         root=str(root), repo_id=repo_id, gym_task=gym_task, instruction=instruction, image_hw=(height, width),
         episodes=len(seeds), frames=dataset.num_frames, seeds=seeds, skipped_seeds=skipped,
-        seconds=round(time.perf_counter() - start, 1),
+        seconds=round(time.perf_counter() - start, 1), decoy_share=decoy_share, decoy_targets=decoys or None,
     )
     (Path(root) / "expert_recording.json").write_text(json.dumps(asdict(summary), indent=2) + "\n")
     return summary
@@ -132,13 +153,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--instruction", default=None, help="task string (default: the env's task_description)")
     parser.add_argument("--first-seed", type=int, default=100_000)
     parser.add_argument("--videos", action="store_true", help="store the camera as mp4 instead of PNG frames")
+    parser.add_argument("--decoy-share", type=float, default=0.0,
+                        help="share of decoy episodes (expert motion aimed away from the cube), spread evenly")
     args = parser.parse_args(argv)
     summary = record_expert_dataset(
         args.root, episodes=args.episodes, gym_task=args.task, repo_id=args.repo_id, height=args.height,
         width=args.width, instruction=args.instruction, first_seed=args.first_seed, use_videos=args.videos,
+        decoy_share=args.decoy_share,
     )
-    print(f"{summary.episodes} episodes, {summary.frames} frames -> {summary.root} ({summary.seconds} s); "
-          f"seeds {summary.seeds[0]}..{summary.seeds[-1]}, skipped {summary.skipped_seeds}")
+    print(f"{summary.episodes} episodes ({len(summary.decoy_targets or {})} decoys), {summary.frames} frames -> "
+          f"{summary.root} ({summary.seconds} s); seeds {summary.seeds[0]}..{summary.seeds[-1]}, skipped "
+          f"{summary.skipped_seeds}")
 
 
 if __name__ == "__main__":

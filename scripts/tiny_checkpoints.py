@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Build tiny, offline, REAL lerobot checkpoints for pi0, pi05 and smolvla (random weights, for tests).
+"""Build tiny, offline, REAL lerobot checkpoints for pi0, pi05, smolvla and diffusion (random weights, for tests).
 
 Each checkpoint folder is written by lerobot's own vanilla classes (``PI0Config``/``PI0Policy``,
 ``make_pi0_pre_post_processors``, ... and ``save_pretrained``) and holds::
@@ -10,12 +10,13 @@ Each checkpoint folder is written by lerobot's own vanilla classes (``PI0Config`
     policy_postprocessor.json        + policy_postprocessor_step_*_unnormalizer_processor.safetensors (stats)
     tokenizer/                       pi0, pi05: tiny WordLevel tokenizer (preprocessor ``tokenizer_name``)
     vlm/                             smolvla: tiny SmolVLMConfig + SmolVLMProcessor (``vlm_model_name``)
+    (diffusion needs neither: its ResNet-18 encoder, random GroupNorm weights, and a small 1-D UNet)
     tiny_checkpoint.json             what this script built (informational, lerobot ignores it)
 
 Features are ALOHA-shaped: ``observation.images.top`` VISUAL (3, H, W) (default 3x96x128),
 ``observation.state`` STATE (14,), ``action`` ACTION (14,). Dataset stats (mean/std/min/max/q01/q10/q50/
 q90/q99/count) are computed from synthetic ALOHA-like samples: PI0 and SmolVLA normalise with MEAN_STD,
-PI05 with QUANTILES.
+PI05 with QUANTILES, Diffusion Policy images with MEAN_STD and state/actions with MIN_MAX.
 
 PATHS: ``tokenizer_name`` (pi0/pi05 preprocessor json) and ``vlm_model_name`` (smolvla config.json, and the
 smolvla preprocessor's ``tokenizer_name``) are ABSOLUTE paths into the checkpoint folder. Load the folder
@@ -34,7 +35,7 @@ So a 96x128 checkpoint runs on the aloha env's 480x640 frames.
 
 CLI::
 
-    python scripts/tiny_checkpoints.py --out DIR --type pi0|pi05|smolvla|all [--image-size H W] [--seed S]
+    python scripts/tiny_checkpoints.py --out DIR --type pi0|pi05|smolvla|diffusion|all [--image-size H W] [--seed S]
 
 writes ``DIR`` for one type and ``DIR/<type>`` for each type with ``--type all``.
 """
@@ -57,7 +58,7 @@ if str(_HOOK_DIR) not in sys.path:
 
 import lerobot_tiny_hooks  # noqa: E402
 
-POLICY_TYPES = ("pi0", "pi05", "smolvla")
+POLICY_TYPES = ("pi0", "pi05", "smolvla", "diffusion")
 
 IMAGE_KEY = "observation.images.top"
 STATE_KEY = "observation.state"
@@ -285,22 +286,29 @@ def build_tiny_checkpoint(
     image_shape: tuple[int, int, int] = (3, 96, 128),
     state_dim: int = 14,
     action_dim: int = 14,
-    chunk_size: int = 10,
+    chunk_size: int | None = None,
     n_action_steps: int = 5,
     num_steps: int = 3,
     tokenizer_max_length: int | None = None,
     seed: int = 0,
+    n_obs_steps: int = 2,
+    noise_scheduler: str = "DDPM",
 ) -> Path:
-    """Write a tiny, offline lerobot checkpoint for ``policy_type`` (pi0 | pi05 | smolvla) into ``out_dir``.
+    """Write a tiny, offline lerobot checkpoint for ``policy_type`` (pi0 | pi05 | smolvla | diffusion) into
+    ``out_dir``.
 
     ``num_steps`` is the number of flow-matching Euler steps (``num_inference_steps`` for pi0/pi05,
-    ``num_steps`` for smolvla). ``tokenizer_max_length`` defaults to 32 (pi0, smolvla) / 48 (pi05, whose
+    ``num_steps`` for smolvla) or of denoising steps (``num_inference_steps`` of diffusion, DDPM by default:
+    ``noise_scheduler`` picks DDIM). Diffusion Policy's horizon is ``chunk_size`` and it reads
+    ``n_obs_steps`` frames. ``chunk_size`` defaults to 10 (16 for diffusion, whose UNet halves it twice). ``tokenizer_max_length`` defaults to 32 (pi0, smolvla) / 48 (pi05, whose
     prompt also holds one token per state dim). Weights are drawn with ``torch.manual_seed(seed)``.
     Returns ``out_dir`` (resolved, absolute).
     """
     if policy_type not in POLICY_TYPES:
         raise ValueError(f"policy_type must be one of {POLICY_TYPES}, got {policy_type!r}")
     lerobot_tiny_hooks.install()
+    if chunk_size is None:
+        chunk_size = 16 if policy_type == "diffusion" else 10
     out_dir = Path(out_dir).expanduser().resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     image_shape = tuple(int(v) for v in image_shape)
@@ -309,15 +317,13 @@ def build_tiny_checkpoint(
     common = dict(
         input_features=inputs,
         output_features=outputs,
-        chunk_size=chunk_size,
         n_action_steps=n_action_steps,
-        max_state_dim=max_dim,
-        max_action_dim=max_dim,
         device="cpu",
         push_to_hub=False,
         license="apache-2.0",
         tags=["lerobot-sdn-tiny-test-checkpoint"],
     )
+    vla = dict(chunk_size=chunk_size, max_state_dim=max_dim, max_action_dim=max_dim)
     stats = aloha_dataset_stats(image_shape, state_dim, action_dim, seed=seed)
     stats_t = {k: {s: torch.as_tensor(v) for s, v in d.items()} for k, d in stats.items()}
     tokenizer = make_tiny_tokenizer()
@@ -343,11 +349,12 @@ def build_tiny_checkpoint(
             image_resolution=(PI_IMAGE_RESOLUTION, PI_IMAGE_RESOLUTION),
             tokenizer_max_length=tokenizer_max_length or (32 if policy_type == "pi0" else 48),
             **common,
+            **vla,
         )
         with _local_tokenizer_in(proc_mod, tok_dir):
             preprocessor, postprocessor = make_processors(config, dataset_stats=stats_t)
         extra = {"tokenizer": str(tok_dir)}
-    else:
+    elif policy_type == "smolvla":
         from lerobot.policies.smolvla import SmolVLAConfig as Config
         from lerobot.policies.smolvla import SmolVLAPolicy as Policy
         from lerobot.policies.smolvla.processor_smolvla import make_smolvla_pre_post_processors
@@ -366,9 +373,32 @@ def build_tiny_checkpoint(
             resize_imgs_with_padding=(SMOLVLA_IMAGE_SIZE, SMOLVLA_IMAGE_SIZE),
             tokenizer_max_length=tokenizer_max_length or 32,
             **common,
+            **vla,
         )
         preprocessor, postprocessor = make_smolvla_pre_post_processors(config, dataset_stats=stats_t)
         extra = {"vlm": str(vlm_dir)}
+    else:
+        from lerobot.policies.diffusion import DiffusionConfig as Config
+        from lerobot.policies.diffusion import DiffusionPolicy as Policy
+        from lerobot.policies.diffusion.processor_diffusion import make_diffusion_pre_post_processors
+
+        config = Config(
+            horizon=chunk_size,
+            n_obs_steps=n_obs_steps,
+            drop_n_last_frames=chunk_size - n_action_steps - n_obs_steps + 1,
+            pretrained_backbone_weights=None,  # nothing is downloaded: random ResNet-18 with GroupNorm
+            use_group_norm=True,
+            spatial_softmax_num_keypoints=8,
+            down_dims=(16, 32),
+            kernel_size=3,
+            n_groups=4,
+            diffusion_step_embed_dim=16,
+            noise_scheduler_type=noise_scheduler,
+            num_inference_steps=num_steps,
+            **common,
+        )
+        preprocessor, postprocessor = make_diffusion_pre_post_processors(config, dataset_stats=stats_t)
+        extra = {}
 
     torch.manual_seed(seed)
     policy = Policy(config)
@@ -392,6 +422,7 @@ def build_tiny_checkpoint(
         "chunk_size": chunk_size,
         "n_action_steps": n_action_steps,
         "num_steps": num_steps,
+        **({"n_obs_steps": n_obs_steps, "noise_scheduler": noise_scheduler} if policy_type == "diffusion" else {}),
     }
     (out_dir / "tiny_checkpoint.json").write_text(json.dumps(meta, indent=2) + "\n")
     return out_dir
@@ -403,9 +434,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--type", choices=(*POLICY_TYPES, "all"), default="all")
     parser.add_argument("--image-size", type=int, nargs=2, metavar=("H", "W"), default=(96, 128))
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--chunk-size", type=int, default=10)
+    parser.add_argument("--chunk-size", type=int, default=None, help="default 10 (diffusion: 16)")
     parser.add_argument("--n-action-steps", type=int, default=5)
-    parser.add_argument("--num-steps", type=int, default=3, help="flow-matching Euler steps")
+    parser.add_argument("--num-steps", type=int, default=3, help="flow-matching Euler steps / denoising steps")
+    parser.add_argument("--n-obs-steps", type=int, default=2, help="diffusion: frames of observation history")
+    parser.add_argument("--noise-scheduler", choices=("DDPM", "DDIM"), default="DDPM", help="diffusion only")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
 
@@ -420,6 +453,8 @@ def main(argv: list[str] | None = None) -> int:
             n_action_steps=args.n_action_steps,
             num_steps=args.num_steps,
             seed=args.seed,
+            n_obs_steps=args.n_obs_steps,
+            noise_scheduler=args.noise_scheduler,
         )
         n_params = json.loads((out / "tiny_checkpoint.json").read_text())["n_params"]
         print(f"{policy_type}: {out} ({n_params / 1e6:.2f}M params, {time.perf_counter() - start:.1f} s)")

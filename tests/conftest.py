@@ -25,10 +25,10 @@ def tiny_checkpoints(tmp_path_factory) -> dict[str, Path]:
     See scripts/tiny_checkpoints.py for the layout, features and defaults (image 3x96x128, state/action 14,
     chunk_size 10, n_action_steps 5, 3 flow-matching steps).
     """
-    from tiny_checkpoints import POLICY_TYPES, build_tiny_checkpoint
+    from tiny_checkpoints import build_tiny_checkpoint
 
     root = tmp_path_factory.mktemp("tiny_checkpoints")
-    return {name: build_tiny_checkpoint(name, root / name) for name in POLICY_TYPES}
+    return {name: build_tiny_checkpoint(name, root / name) for name in ("pi0", "pi05", "smolvla")}
 
 
 @pytest.fixture(scope="session")
@@ -38,3 +38,14 @@ def tiny_groot_checkpoint(tmp_path_factory) -> Path:
     from tiny_groot import build_tiny_groot_checkpoint
 
     return build_tiny_groot_checkpoint(tmp_path_factory.mktemp("tiny_groot") / "checkpoint")
+
+
+@pytest.fixture(scope="session")
+def tiny_diffusion(tmp_path_factory) -> dict[str, Path]:
+    """{"DDPM": Path, "DDIM": Path}: tiny Diffusion Policy checkpoints (seed 0, random ResNet-18 + small UNet),
+    image 3x96x128, state/action 14, horizon 16, 2 observed frames, 5 executed steps, 4 denoising steps."""
+    from tiny_checkpoints import build_tiny_checkpoint
+
+    root = tmp_path_factory.mktemp("tiny_diffusion")
+    return {scheduler: build_tiny_checkpoint("diffusion", root / scheduler, num_steps=4, noise_scheduler=scheduler)
+            for scheduler in ("DDPM", "DDIM")}

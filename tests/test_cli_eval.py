@@ -45,3 +45,19 @@ def test_lerobot_eval_with_simulator_object_masks(tiny_checkpoints, tmp_path):
                    "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2", env_type="aloha_fast_sdn")
     assert len(re.findall(r"SDN picked \[\d+\] of 4", log)) == 4, log[-4000:]  # 2 replanning steps per episode
     assert "stage 1 skipped" not in log  # the peg and socket were found in every frame
+
+
+def test_lerobot_eval_runs_sdn_on_diffusion_policy_with_simulator_masks(tiny_diffusion, tmp_path):
+    """Diffusion Policy (DDPM checkpoint, run with DDIM as lerobot's flag allows) with the default mask
+    corruption: 12 steps, 5 executed per chunk, so 3 replanning steps in each of the 2 episodes."""
+    for scheduler in ("DDPM", "DDIM"):
+        out = tmp_path / scheduler
+        log = run_eval(tiny_diffusion["DDPM"], out, "--eval.n_episodes=2", "--eval.batch_size=1",
+                       "--env.episode_length=12", "--env.observation_height=96", "--env.observation_width=128",
+                       f"--policy.noise_scheduler_type={scheduler}", "--policy.sdn.enable=true",
+                       "--policy.sdn.masking.source=simulator", "--policy.sdn.num_samples=4",
+                       "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2", env_type="aloha_fast_sdn")
+        assert len(re.findall(r"SDN picked \[\d+\] of 4", log)) == 6, log[-4000:]
+        assert "stage 1 skipped" not in log
+        run = json.loads((out / "eval_info.json").read_text())["overall"]["sdn_metrics"]["run"]
+        assert (run["policy_type"], run["method"], run["num_candidates"]) == ("diffusion", "sdn", 4)

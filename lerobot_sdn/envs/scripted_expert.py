@@ -7,6 +7,10 @@
 3. The joint trajectory, with the planned gripper openings, is the action sequence for the official joint-space
    env (``gym_aloha/AlohaTransferCube-v0`` / ``AlohaInsertion-v0``); success is judged there.
 
+Decoy demonstrations (:func:`decoy_target`, ``plan_poses`` of :func:`joint_trajectory`) run the same reach,
+grasp and hand-over motion aimed at a location drawn independently of the cube, while the cube stays where
+gym-aloha put it: a policy trained on a mix of both has an object-independent mode by construction.
+
 MuJoCo 3 note: with gym-aloha's weld constraint (``solimp=".25 .25 0.001"``) the gripper lags its mocap target
 by centimetres and grasps fail; the mocap model is compiled with the stiffer ``WELD_SOLIMP`` (tracking error of
 a few mm). Only step 2 uses the mocap model; the judged replay runs in the unmodified joint model.
@@ -38,6 +42,14 @@ WELD_SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)
 
 GRIPPER_OPEN = 1.0
 GRIPPER_CLOSED = 0.0
+
+DECOY_REGION = ((0.0, 0.2), (0.7, 0.8))
+"""x and y ranges (m) of decoy grasp targets: the cube's x range (gym-aloha draws the cube in x 0-0.2, y 0.4-0.6),
+10 cm past the far edge of its y range; the expert reaches and grasps there (a cube placed there is handed
+over), and the 240x320 camera's centre crop sees it."""
+
+DECOY_STREAM = 20_261_214
+"""Entropy mixed with the episode seed for decoy targets, so they come from a generator of their own."""
 
 # Poses of the grippers at START_ARM_POSE (gym-aloha's ``initialize_robots`` puts the mocaps there).
 _START_XYZ = {"left": np.array([-0.31718881, 0.5, 0.29525084]), "right": np.array([0.31718881, 0.49999888, 0.29525084])}
@@ -155,6 +167,17 @@ def object_poses(task_name: str, seed: int) -> np.ndarray:
     return np.concatenate(sample_insertion_pose(seed))
 
 
+def decoy_target(seed: int) -> np.ndarray:
+    """A decoy pose (x, y, z, quaternion) for the TransferCube episode ``seed``, uniform in ``DECOY_REGION``
+    at the cube's height. It is drawn from its own generator (numpy's PCG64 seeded with ``(DECOY_STREAM,
+    seed)``), not from gym-aloha's ``RandomState(seed)`` that places the cube, so it is independent of the
+    cube's pose."""
+    rng = np.random.default_rng((DECOY_STREAM, seed))
+    (x_low, x_high), (y_low, y_high) = DECOY_REGION
+    cube_z = sample_box_pose(seed)[2]
+    return np.array([rng.uniform(x_low, x_high), rng.uniform(y_low, y_high), cube_z, 1.0, 0.0, 0.0, 0.0])
+
+
 def plan(task_name: str, poses: np.ndarray) -> dict[str, list[Waypoint]]:
     """Waypoints of both grippers for objects at ``poses`` (as ``object_poses``)."""
     if task_name == "transfer_cube":
@@ -170,15 +193,20 @@ def load_mocap_model(task_name: str) -> mujoco.MjModel:
     return spec.compile()
 
 
-def joint_trajectory(task_name: str, seed: int, model: mujoco.MjModel | None = None) -> np.ndarray:
+def joint_trajectory(
+    task_name: str, seed: int, model: mujoco.MjModel | None = None, plan_poses: np.ndarray | None = None
+) -> np.ndarray:
     """Actions ``(EPISODE_STEPS, 14)`` for the joint-space env reset with ``seed``: per step, the arm joints
-    the mocap model reached and the planned gripper openings (gym-aloha's action layout)."""
+    the mocap model reached and the planned gripper openings (gym-aloha's action layout).
+
+    The grippers' waypoints are planned for objects at ``plan_poses`` (default: where ``seed`` puts them; a
+    decoy target aims the motion elsewhere), while the objects stay where ``seed`` puts them."""
     if task_name not in EXPERT_TASKS:
         raise ValueError(f"scripted expert: unknown task {task_name!r}; known: {sorted(EXPERT_TASKS)}")
     model = model if model is not None else load_mocap_model(task_name)
     data = mujoco.MjData(model)
     poses = object_poses(task_name, seed)
-    waypoints = plan(task_name, poses)
+    waypoints = plan(task_name, poses if plan_poses is None else plan_poses)
     data.qpos[:16] = START_ARM_POSE
     data.qpos[EXPERT_TASKS[task_name].object_qpos] = poses
     for index, side in enumerate(("left", "right")):

@@ -91,7 +91,7 @@ def step_diagnostics(step: SDNStep, policy_config: Any) -> StepDiagnostics:
     if not sdn.uses_smoothness:
         return StepDiagnostics(margin, none, spread)
     smoothness_only = dataclasses.replace(sdn, stages="smoothness")
-    horizons = sdn.horizons(policy_config.chunk_size, policy_config.n_action_steps)
+    horizons = policy_config.sdn_horizons()
     without_stage1 = (
         METHODS["sdn"].choose(step.positives, None, smoothness_only, horizons, None).selection.index
     )

@@ -1,6 +1,7 @@
-"""The closed-loop experiment's lerobot commands, in one place: train a reduced SmolVLA from scratch on
-scripted-expert demos with ``lerobot-train``, evaluate it with ``lerobot-eval`` on ``aloha_fast``, with and
-without SDN. ``scripts/closed_loop/run.py`` runs them; the smoke test runs them at toy sizes.
+"""The closed-loop experiment's lerobot commands, in one place: train a policy from scratch on scripted-expert
+demos with ``lerobot-train`` (a reduced SmolVLA, or Diffusion Policy), evaluate it with ``lerobot-eval`` on
+``aloha_fast``, with and without SDN. ``scripts/closed_loop/run.py`` runs them; the smoke test runs them at toy
+sizes.
 """
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 from pathlib import Path
 
 import numpy as np
@@ -23,23 +25,13 @@ def console_script(name: str) -> str:
 
 
 @dataclass
-class TrainSpec:
-    """A reduced SmolVLA trained from scratch (random VLM, every weight trained) on a local dataset."""
+class SmolVLAArch:
+    """A reduced SmolVLA trained from scratch (random VLM, every weight trained)."""
 
-    dataset_root: Path
-    """Local LeRobotDataset (``scripts/record_expert_dataset.py``)."""
+    policy_type: ClassVar[str] = "smolvla"
 
     vlm_dir: Path
     """SmolVLM definition (``scripts/closed_loop/make_smolvla_vlm.py``): sizes, tokenizer, processor."""
-
-    output_dir: Path
-    """lerobot-train output folder (must not exist); checkpoints under ``checkpoints/<step>``."""
-
-    steps: int = 6000
-    """Gradient steps."""
-
-    batch_size: int = 8
-    """Frames per step."""
 
     image_size: int = 128
     """Square side SmolVLA pads the camera to; must equal the SmolVLM vision ``image_size``."""
@@ -55,6 +47,99 @@ class TrainSpec:
 
     num_steps: int = 10
     """Flow-matching Euler steps at inference."""
+
+    def flags(self, steps: int, lr: float, warmup_steps: int) -> list[str]:
+        """``--policy.*`` flags of lerobot-train for a new policy of this architecture."""
+        return [
+            f"--policy.vlm_model_name={Path(self.vlm_dir).resolve()}",
+            "--policy.load_vlm_weights=false",
+            "--policy.freeze_vision_encoder=false",  # the VLM is random: train all of it
+            "--policy.train_expert_only=false",
+            f"--policy.num_vlm_layers={self.num_vlm_layers}",
+            f"--policy.resize_imgs_with_padding=[{self.image_size},{self.image_size}]",
+            f"--policy.chunk_size={self.chunk_size}",
+            f"--policy.n_action_steps={self.n_action_steps}",
+            f"--policy.num_steps={self.num_steps}",
+            f"--policy.optimizer_lr={lr}",
+            f"--policy.scheduler_warmup_steps={warmup_steps}",
+            f"--policy.scheduler_decay_steps={steps}",
+            f"--policy.scheduler_decay_lr={lr / 10}",
+        ]
+
+
+@dataclass
+class DiffusionArch:
+    """lerobot's Diffusion Policy from scratch: a ResNet-18 (GroupNorm, random init) on a centre crop of the
+    camera, spatial-softmax keypoints, and a 1-D conditional UNet over the action horizon."""
+
+    policy_type: ClassVar[str] = "diffusion"
+
+    crop_shape: tuple[int, int] | None = (128, 160)
+    """Centre crop of the camera image (at training and evaluation alike: no random crop), ``None`` for the
+    whole image. The default is the table around the cube's spawn region of a 240x320 camera."""
+
+    n_obs_steps: int = 1
+    """Observed frames per chunk."""
+
+    horizon: int = 64
+    """Predicted actions per chunk (from the oldest observed frame)."""
+
+    n_action_steps: int = 32
+    """Actions executed per chunk."""
+
+    down_dims: tuple[int, ...] = (64, 128, 256)
+    """UNet widths per resolution."""
+
+    noise_scheduler_type: str = "DDIM"
+    """Scheduler at inference (training is the same for DDPM and DDIM)."""
+
+    num_inference_steps: int = 10
+    """Denoising steps at inference."""
+
+    use_amp: bool = True
+    """Train with bfloat16 autocast (lerobot-train's ``use_amp``; AMX makes it ~1.7x faster on this CPU)."""
+
+    def flags(self, steps: int, lr: float, warmup_steps: int) -> list[str]:
+        """``--policy.*`` flags of lerobot-train for a new policy of this architecture (lerobot's cosine
+        schedule decays over all ``steps``)."""
+        crop = "null" if self.crop_shape is None else f"[{self.crop_shape[0]},{self.crop_shape[1]}]"
+        return [
+            "--policy.vision_backbone=resnet18",
+            "--policy.pretrained_backbone_weights=null",  # nothing can be downloaded
+            "--policy.use_group_norm=true",
+            f"--policy.crop_shape={crop}",
+            "--policy.crop_is_random=false",
+            f"--policy.n_obs_steps={self.n_obs_steps}",
+            f"--policy.horizon={self.horizon}",
+            f"--policy.n_action_steps={self.n_action_steps}",
+            f"--policy.drop_n_last_frames={self.horizon - self.n_action_steps - self.n_obs_steps + 1}",
+            f"--policy.down_dims=[{','.join(str(d) for d in self.down_dims)}]",
+            f"--policy.noise_scheduler_type={self.noise_scheduler_type}",
+            f"--policy.num_inference_steps={self.num_inference_steps}",
+            f"--policy.use_amp={str(self.use_amp).lower()}",
+            f"--policy.optimizer_lr={lr}",
+            f"--policy.scheduler_warmup_steps={warmup_steps}",
+        ]
+
+
+@dataclass
+class TrainSpec:
+    """One lerobot-train run on a local dataset."""
+
+    dataset_root: Path
+    """Local LeRobotDataset (``scripts/record_expert_dataset.py``)."""
+
+    output_dir: Path
+    """lerobot-train output folder (must not exist); checkpoints under ``checkpoints/<step>``."""
+
+    arch: SmolVLAArch | DiffusionArch
+    """The policy and its size."""
+
+    steps: int = 6000
+    """Gradient steps."""
+
+    batch_size: int = 8
+    """Frames per step."""
 
     lr: float = 3e-4
     """Peak learning rate (cosine decay to the end of training, after ``warmup_steps``)."""
@@ -72,34 +157,27 @@ class TrainSpec:
     """Start from this checkpoint's weights (``lerobot-train --policy.path``; fresh optimizer, schedule and
     normalisation statistics of ``dataset_root``) instead of random ones."""
 
+    num_workers: int = 1
+    """Data-loader processes (decoding the PNG frames takes most of one)."""
+
 
 def train_command(spec: TrainSpec) -> list[str]:
     """``lerobot-train`` argv for ``spec``."""
+    policy = (f"--policy.type={spec.arch.policy_type}" if spec.init_checkpoint is None
+              else f"--policy.path={spec.init_checkpoint}")
     return [
         console_script("lerobot-train"),
         f"--dataset.repo_id={spec.dataset_repo_id}",
         f"--dataset.root={spec.dataset_root}",
-        "--policy.type=smolvla" if spec.init_checkpoint is None else f"--policy.path={spec.init_checkpoint}",
-        f"--policy.vlm_model_name={Path(spec.vlm_dir).resolve()}",
-        "--policy.load_vlm_weights=false",
-        "--policy.freeze_vision_encoder=false",  # the VLM is random: train all of it
-        "--policy.train_expert_only=false",
-        f"--policy.num_vlm_layers={spec.num_vlm_layers}",
-        f"--policy.resize_imgs_with_padding=[{spec.image_size},{spec.image_size}]",
-        f"--policy.chunk_size={spec.chunk_size}",
-        f"--policy.n_action_steps={spec.n_action_steps}",
-        f"--policy.num_steps={spec.num_steps}",
-        f"--policy.optimizer_lr={spec.lr}",
-        f"--policy.scheduler_warmup_steps={spec.warmup_steps}",
-        f"--policy.scheduler_decay_steps={spec.steps}",
-        f"--policy.scheduler_decay_lr={spec.lr / 10}",
+        policy,
+        *spec.arch.flags(spec.steps, spec.lr, spec.warmup_steps),
         "--policy.device=cpu",
         "--policy.push_to_hub=false",
         f"--batch_size={spec.batch_size}",
         f"--steps={spec.steps}",
         f"--save_freq={spec.save_freq}",
         f"--log_freq={max(1, min(100, spec.steps // 10))}",
-        "--num_workers=1",
+        f"--num_workers={spec.num_workers}",
         "--wandb.enable=false",
         f"--output_dir={spec.output_dir}",
     ]

@@ -60,6 +60,7 @@ def _with_masking(original: Callable) -> Callable:
             sdn,
             replan_every=policy_replan_every(policy_cfg),
             device=str(policy_cfg.device or "cpu"),
+            history=getattr(policy_cfg, "n_obs_steps", 1),
         )
         return preprocessor, postprocessor
 

@@ -43,13 +43,14 @@ class MaskingPipeline(DataProcessorPipeline):
 
 
 def insert_masking_step(
-    preprocessor: DataProcessorPipeline, sdn_config: Any, *, replan_every: int, device: str
+    preprocessor: DataProcessorPipeline, sdn_config: Any, *, replan_every: int, device: str, history: int = 1
 ) -> MaskingPipeline:
     """``preprocessor`` with an ``ObjectMaskingStep`` right after its batch step.
 
     ``sdn_config`` is the policy's ``SDNConfig`` (its ``masking`` and ``mask_pad_px`` are used, and the step
     is reset by ``notify_episode_start(sdn_config)``); ``replan_every`` is the policy's replanning period in
-    calls and ``device`` its device, both used unless ``sdn_config.masking`` sets its own.
+    calls and ``device`` its device, both used unless ``sdn_config.masking`` sets its own; ``history`` the frames
+    it reads per chunk (its ``n_obs_steps``).
     """
     masking = getattr(sdn_config, "masking", None)
     if masking is None:
@@ -75,6 +76,7 @@ def insert_masking_step(
         masking=masking,
         mask_pad_px=sdn_config.mask_pad_px,
         replan_every=masking.replan_every or replan_every,
+        history=history,
         device=masking.device or device,
     )
     register_for_episodes(step, sdn_config)

@@ -8,7 +8,9 @@ Replanning: masks are only needed when the policy computes a new chunk. ``select
 first call after a reset and then whenever its action queue runs dry, i.e. every ``n_action_steps`` calls.
 The step mirrors this: it computes fresh masks on the calls ``0, R, 2R, ...`` of an episode
 (``R = replan_every``) and hands the last masks on in between, so the detector and tracker run once per
-chunk, not once per env step. An episode starts at ``reset()``, which lerobot-rollout calls through the
+chunk, not once per env step. A policy that reads the ``H`` last frames (``history``, Diffusion Policy's
+``n_obs_steps``) gets fresh masks on the ``H - 1`` calls before each replanning call too, so every frame it
+reads has its own mask. An episode starts at ``reset()``, which lerobot-rollout calls through the
 pipeline and the SDN policy's ``reset()`` calls through ``lerobot_sdn.masking.episodes``.
 """
 
@@ -78,6 +80,9 @@ class ObjectMaskingStep(ProcessorStep):
     replan_every: int = 1
     """Calls between fresh masks: the policy's replanning period."""
 
+    history: int = 1
+    """Frames the policy reads per chunk (the current one and ``history - 1`` before it)."""
+
     device: str = "cpu"
     """Device of the detector and tracker."""
 
@@ -91,6 +96,8 @@ class ObjectMaskingStep(ProcessorStep):
             raise ValueError(f"sdn.mask_pad_px: must be >= 0, got {self.mask_pad_px}")
         if self.replan_every < 1:
             raise ValueError(f"sdn.masking.replan_every: must be >= 1, got {self.replan_every}")
+        if self.history < 1:
+            raise ValueError(f"the policy's n_obs_steps: must be >= 1, got {self.history}")
         if self.source is None:
             self.source = make_source(self.masking, self.device)
         self.diagnostics = MaskingDiagnostics()
@@ -108,6 +115,7 @@ class ObjectMaskingStep(ProcessorStep):
             "masking": asdict(self.masking),
             "mask_pad_px": self.mask_pad_px,
             "replan_every": self.replan_every,
+            "history": self.history,
             "device": self.device,
         }
 
@@ -136,7 +144,7 @@ class ObjectMaskingStep(ProcessorStep):
         batch = self._check_images(images)
         if self._calls == 0:
             self.diagnostics.episodes += 1
-        if self._calls % self.replan_every == 0:
+        if self._reads_fresh_frame():
             tasks = self._tasks(transition.get(TransitionKey.COMPLEMENTARY_DATA), batch)
             located = self.source.locate(images, tasks, observation)
             masks, missing = located.final_masks(self.masking.mask_type, self.mask_pad_px)
@@ -161,6 +169,12 @@ class ObjectMaskingStep(ProcessorStep):
         new_transition = dict(transition)
         new_transition[TransitionKey.OBSERVATION] = new_observation
         return new_transition
+
+    def _reads_fresh_frame(self) -> bool:
+        """Whether this call's frame is one that the next chunk reads (the replanning call or the ``history - 1``
+        calls before it)."""
+        phase = self._calls % self.replan_every
+        return phase == 0 or phase > self.replan_every - self.history
 
     @staticmethod
     def _check_images(images: dict[str, Any]) -> int:

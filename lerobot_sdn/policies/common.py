@@ -37,13 +37,27 @@ class SDNConfigFields:
     unsupported_corruptions: ClassVar[dict[str, str]] = {}
     """Corruptions this policy type cannot build, with the reason given to the user."""
 
+    unsupported_methods: ClassVar[dict[str, str]] = {}
+    """Values of ``sdn.method`` this policy type cannot run, with the reason given to the user."""
+
     def __post_init__(self) -> None:
         super().__post_init__()  # type: ignore[misc]
-        self.sdn.horizons(self.chunk_size, self.n_action_steps)  # type: ignore[attr-defined]
-        reason = self.unsupported_corruptions.get(self.sdn.corruption)
-        if reason:
-            raise ValueError(f"sdn.corruption: {self.sdn.corruption!r} is not available for "
-                             f"{self.type}: {reason}")  # type: ignore[attr-defined]
+        self.sdn_horizons()
+        for name, unsupported in (("corruption", self.unsupported_corruptions), ("method", self.unsupported_methods)):
+            value = getattr(self.sdn, name)
+            if value in unsupported:
+                raise ValueError(f"sdn.{name}: {value!r} is not available for {self.type}: "  # type: ignore[attr-defined]
+                                 f"{unsupported[value]}")
+
+    @property
+    def sdn_candidate_length(self) -> int:
+        """Steps of one candidate as SDN scores it, from the first step that is executed to the end of what the
+        model predicts (the chunk, for policies whose chunks start at the current step)."""
+        return self.chunk_size  # type: ignore[attr-defined]
+
+    def sdn_horizons(self) -> tuple[int, int]:
+        """``sdn``'s ``(grounding_horizon, smoothness_horizon)`` resolved against this policy's chunks."""
+        return self.sdn.horizons(self.sdn_candidate_length, self.n_action_steps)  # type: ignore[attr-defined]
 
     def _save_pretrained(self, save_directory: Path) -> None:
         super()._save_pretrained(save_directory)  # type: ignore[misc]

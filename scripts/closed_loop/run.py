@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Closed-loop experiment driver: train a reduced SmolVLA, evaluate base vs SDN, tabulate (docs/closed_loop.md).
 
-    run.py train --dataset DIR --vlm DIR --out DIR [--steps N] [--init-checkpoint DIR --lr 1e-4]
+    run.py train --dataset DIR --out DIR --arch diffusion [--steps N] [--batch-size B] [--lr 1e-4]
+    run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...]
     run.py table --out DIR [--plot PNG]   # markdown table (and bar plot) of <DIR>/<condition>/eval_info.json
@@ -23,7 +24,9 @@ from pathlib import Path
 
 from lerobot_sdn.experiments.closed_loop import (
     CONDITIONS,
+    DiffusionArch,
     EvalSpec,
+    SmolVLAArch,
     TrainSpec,
     eval_command,
     paired_difference,
@@ -134,7 +137,8 @@ def main(argv: list[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train")
     train.add_argument("--dataset", type=Path, required=True)
-    train.add_argument("--vlm", type=Path, required=True)
+    train.add_argument("--arch", choices=["smolvla", "diffusion"], required=True)
+    train.add_argument("--vlm", type=Path, default=None, help="smolvla: the SmolVLM definition")
     train.add_argument("--out", type=Path, required=True)
     train.add_argument("--steps", type=int, default=TrainSpec.steps)
     train.add_argument("--batch-size", type=int, default=TrainSpec.batch_size)
@@ -162,7 +166,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
 
     if args.command == "train":
-        spec = TrainSpec(args.dataset, args.vlm, args.out, steps=args.steps, batch_size=args.batch_size,
+        if args.arch == "smolvla" and args.vlm is None:
+            parser.error("--arch smolvla needs --vlm (scripts/closed_loop/make_smolvla_vlm.py writes one)")
+        arch = SmolVLAArch(args.vlm) if args.arch == "smolvla" else DiffusionArch()
+        spec = TrainSpec(args.dataset, args.out, arch, steps=args.steps, batch_size=args.batch_size,
                          save_freq=args.save_freq, lr=args.lr, warmup_steps=args.warmup_steps,
                          init_checkpoint=args.init_checkpoint)
         print(f"trained in {run_logged(train_command(spec), args.out):.0f} s -> {args.out}")

@@ -3,10 +3,15 @@
 import numpy as np
 import pytest
 
-from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
+from gym_aloha.tasks.sim import BOX_POSE
+
+from lerobot_sdn.envs.aloha_fast import FastAlohaEnv, make_joint_env
+from lerobot_sdn.envs.kinematics import RIGHT_GRASP_POINT_IN_LINK, RIGHT_GRIPPER_LINK, right_grasp_points
 from lerobot_sdn.envs.scripted_expert import (
+    DECOY_REGION,
     EPISODE_STEPS,
     Waypoint,
+    decoy_target,
     expert_succeeds,
     joint_trajectory,
     plan,
@@ -68,3 +73,57 @@ def test_replay_without_rendering_matches_the_gym_env():
 def test_unknown_task_is_rejected():
     with pytest.raises(ValueError, match="unknown task"):
         joint_trajectory("push_t", seed=0)
+
+
+def test_decoy_targets_are_independent_of_the_cube_pose():
+    seeds = range(600)
+    decoys = np.array([decoy_target(seed)[:2] for seed in seeds])
+    cubes = np.array([object_poses("transfer_cube", seed)[:2] for seed in seeds])
+    (x_low, x_high), (y_low, y_high) = DECOY_REGION
+    assert (decoys[:, 0] >= x_low).all() and (decoys[:, 0] <= x_high).all()
+    assert (decoys[:, 1] >= y_low).all() and (decoys[:, 1] <= y_high).all()
+    assert (decoys[:, 1] - cubes[:, 1] >= 0.1).all()  # never where a cube can be
+    # |r| of independent samples of 600 has a standard error of ~0.041: every pairing stays near zero
+    correlations = np.corrcoef(np.concatenate([decoys, cubes], axis=1).T)[:2, 2:]
+    assert np.abs(correlations).max() < 0.13, correlations
+    # and the decoy's region is covered evenly: quartiles near the uniform's
+    np.testing.assert_allclose(np.quantile(decoys[:, 0], [0.25, 0.75]), [0.05, 0.15], atol=0.015)
+    np.testing.assert_allclose(np.quantile(decoys[:, 1], [0.25, 0.75]), [0.725, 0.775], atol=0.008)
+
+
+GRASP_STEP = 170  # the plan has closed the right gripper at its grasp point (steps 130-170)
+
+
+@pytest.mark.parametrize("seed", [2, 7])
+def test_grasp_point_of_the_actions_is_where_the_expert_grasps(seed):
+    """Forward kinematics of the expert's actions at the end of its grasp, against the planned grasp point
+    (the cube's centre 1.5 cm down) and against the simulated gripper after replaying the actions."""
+    actions = joint_trajectory("transfer_cube", seed)
+    planned = object_poses("transfer_cube", seed)[:3] + [0, 0, -0.015]
+    np.testing.assert_allclose(right_grasp_points(actions[GRASP_STEP]), planned, atol=0.005)
+    env = make_joint_env("transfer_cube", height=1, width=1, cameras=())
+    BOX_POSE[0] = object_poses("transfer_cube", seed)
+    env.reset()
+    for action in actions[: GRASP_STEP + 1]:
+        env.step(action)
+    data = env.physics.named.data
+    simulated = data.xpos[RIGHT_GRIPPER_LINK] + data.xmat[RIGHT_GRIPPER_LINK].reshape(3, 3) @ RIGHT_GRASP_POINT_IN_LINK
+    np.testing.assert_allclose(simulated, planned, atol=0.005)
+    assert right_grasp_points(actions[None, :3]).shape == (1, 3, 3)
+
+
+@pytest.mark.parametrize("seed", [2, 7])
+def test_decoy_demos_grasp_at_the_decoy_and_leave_the_cube(seed):
+    """Replayed in the official joint-space env, a decoy demo closes the right gripper at the decoy target and
+    never lifts the cube."""
+    target = decoy_target(seed)
+    actions = joint_trajectory("transfer_cube", seed, plan_poses=target)
+    assert actions[GRASP_STEP, 13] == 0.0  # closed
+    np.testing.assert_allclose(right_grasp_points(actions[GRASP_STEP]), target[:3] + [0, 0, -0.015], atol=0.005)
+    env = make_joint_env("transfer_cube", height=1, width=1, cameras=())
+    BOX_POSE[0] = object_poses("transfer_cube", seed)
+    env.reset()
+    rewards = [env.step(action).reward for action in actions]
+    assert max(rewards) < 2  # the cube was not lifted
+    grounded = joint_trajectory("transfer_cube", seed)
+    assert np.abs(grounded[100:170, 7:13] - actions[100:170, 7:13]).max() > 0.1  # it went elsewhere

@@ -14,7 +14,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from record_expert_dataset import IMAGE_KEY, STATE_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
 from safetensors.torch import load_file
 
-from lerobot_sdn.experiments.closed_loop import EvalSpec, TrainSpec, eval_command, train_command
+from lerobot_sdn.experiments.closed_loop import EvalSpec, SmolVLAArch, TrainSpec, eval_command, train_command
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
@@ -41,8 +41,9 @@ def test_demos_train_and_evaluate_with_and_without_sdn(tmp_path):
     run([sys.executable, str(SCRIPTS / "closed_loop" / "make_smolvla_vlm.py"), "--out", str(vlm), "--instruction",
          INSTRUCTION, "--image-size", "32", "--patch-size", "16", "--vision-hidden", "32", "--vision-layers", "1",
          "--text-hidden", "64", "--text-layers", "2"])
-    train = TrainSpec(tmp_path / "demos", vlm, tmp_path / "train", steps=2, batch_size=2, image_size=32,
-                      num_vlm_layers=2, chunk_size=10, n_action_steps=5, num_steps=2, warmup_steps=1, save_freq=2)
+    arch = SmolVLAArch(vlm, image_size=32, num_vlm_layers=2, chunk_size=10, n_action_steps=5, num_steps=2)
+    train = TrainSpec(tmp_path / "demos", tmp_path / "train", arch, steps=2, batch_size=2, warmup_steps=1,
+                      save_freq=2)
     run(train_command(train))
     checkpoint = tmp_path / "train" / "checkpoints" / "000002" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "smolvla"

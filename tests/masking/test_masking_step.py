@@ -30,11 +30,11 @@ def _transition(batch=2, seed=0, task=TASK, sizes=SIZES, extra=None):
     return {TransitionKey.OBSERVATION: observation, TransitionKey.COMPLEMENTARY_DATA: complementary}
 
 
-def _step(detector, tracker, **masking):
+def _step(detector, tracker, history=1, **masking):
     config = MaskingConfig(**masking)
     source = GroundedSam2Source(config, "cpu", detector=detector, tracker=tracker)
     return ObjectMaskingStep(
-        masking=config, mask_pad_px=3, replan_every=masking.pop("replan_every", 1), source=source
+        masking=config, mask_pad_px=3, replan_every=masking.pop("replan_every", 1), history=history, source=source
     )
 
 
@@ -84,6 +84,20 @@ def test_fresh_masks_once_per_replanning_period():
     assert tracker.updates == 2 * 4  # calls 3 and 6
     assert masks[1] is masks[0] and masks[2] is masks[0] and masks[4] is masks[3]
     assert step.diagnostics.fresh_masks == 3 and step.diagnostics.reused_masks == 4
+
+
+def test_policies_reading_past_frames_get_fresh_masks_for_each_of_them():
+    """With 2 frames read per chunk and a chunk every 4 calls, the chunks at calls 4 and 8 read frames 3-4 and
+    7-8: those frames get their own masks, the others hand the last ones on."""
+    detector, tracker = ScriptedDetector(BOXES), ScriptedTracker()
+    step = _step(detector, tracker, replan_every=4, history=2)
+    masks = [
+        step(_transition(seed=t))[TransitionKey.OBSERVATION]["observation.sdn_masks.top"] for t in range(9)
+    ]
+    fresh = [t for t in range(1, 9) if masks[t] is not masks[t - 1]]
+    assert fresh == [3, 4, 7, 8]
+    assert tracker.updates == 2 * 2 * 4  # 2 envs x 2 cameras at each of calls 3, 4, 7, 8
+    assert step.diagnostics.fresh_masks == 5 and step.diagnostics.reused_masks == 4
 
 
 def test_reset_starts_a_new_episode_and_detects_again():
