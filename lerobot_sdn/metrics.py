@@ -99,3 +99,14 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
     centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
     half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mcnemar_exact(won: int, lost: int) -> float:
+    """Two-sided exact McNemar p-value of paired binary outcomes: ``won`` pairs where only the treated arm
+    succeeded, ``lost`` where only the base did (the binomial test of ``won`` out of ``won + lost`` against 1/2;
+    1.0 without discordant pairs)."""
+    if won < 0 or lost < 0:
+        raise ValueError(f"discordant pair counts must be >= 0, got {won} and {lost}")
+    n = won + lost
+    tail = sum(math.comb(n, i) for i in range(min(won, lost) + 1)) / 2**n
+    return min(1.0, 2 * tail)

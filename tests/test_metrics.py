@@ -240,3 +240,16 @@ def test_lerobot_eval_hook_measures_the_executed_actions(tiny_checkpoints, tmp_p
     }
     assert info["per_group"]["aloha"]["sdn_metrics"]["n_episodes"] == 3
     assert (tmp_path / "sdn_candidate_fan.json").is_file()
+
+
+def test_mcnemar_exact_by_hand():
+    from lerobot_sdn.metrics import mcnemar_exact
+
+    assert mcnemar_exact(0, 0) == 1.0
+    assert mcnemar_exact(3, 3) == 1.0  # symmetric: the tail holds more than half
+    # 5 won, 0 lost: 2 * (1/2)^5
+    assert mcnemar_exact(5, 0) == mcnemar_exact(0, 5) == 2 / 32
+    # 8 won, 2 lost: 2 * (C(10,0) + C(10,1) + C(10,2)) / 2^10 = 2 * 56 / 1024
+    assert abs(mcnemar_exact(8, 2) - 112 / 1024) < 1e-15
+    with pytest.raises(ValueError, match="discordant"):
+        mcnemar_exact(-1, 2)
