@@ -1,14 +1,17 @@
 #!/usr/bin/env python
 """Latency of batched SDN against one plain call, the naive loop of 2N plain calls, and the batching floor.
 
-Builds a mid-sized random PI0 in memory (SigLIP + Gemma shrunk through the test-only tiny-model hooks; 224x224
-image, 48 prompt tokens, chunk 50, 10 Euler steps) and times, per N:
+``--policy pi0`` (default) builds a mid-sized random PI0 in memory (SigLIP + Gemma shrunk through the test-only
+tiny-model hooks; 224x224 image, 48 prompt tokens, chunk 50, 10 Euler steps); ``--policy diffusion`` a
+mid-sized random Diffusion Policy (ResNet-18 on a 128x160 centre crop of a 240x320 camera, 2 observed frames,
+UNet widths 128/256/512, horizon 64, 10 DDIM steps). Per N it times:
 
-- plain: one vanilla ``predict_action_chunk`` (prefix P at batch 1 + Euler loop E1 at batch 1);
-- SDN: one batched step (negative observation, one prefix pass over [real, negative], the KV cache repeated to
-  N per condition, one Euler loop over 2N rows, selection);
+- plain: one vanilla ``predict_action_chunk`` (prefix P at batch 1 + denoising loop E1 at batch 1; the prefix
+  is the VLM's KV cache for PI0, the observation encoding for Diffusion Policy);
+- SDN: one batched step (negative observation, one prefix pass over [real, negative], the prefix repeated to
+  N per condition, one denoising loop over 2N rows, selection);
 - naive: 2N plain calls with explicit noises (what SDN computes, without batching);
-- floor: P2 + E2N, the prefix at batch 2 plus the Euler loop at 2N rows, i.e. the batched work with no overhead.
+- floor: P2 + E2N, the prefix at batch 2 plus the loop at 2N rows, i.e. the batched work with no overhead.
 
 It prints SDN / floor (target <= 1.15) and the naive-loop ratio naive / SDN next to its ideal value
 2N(P + E1) / (2P + E2N). Times are medians of ``--repeats`` runs after one warm-up, with one intra-op thread by
@@ -56,13 +59,43 @@ def mid_sized_pi0(width: int, depth: int):
     return PI0Policy(cfg).eval()
 
 
-def observation(tokens: int = 48):
+def pi0_observation(tokens: int = 48):
     mask = torch.zeros(1, 1, 224, 224)
     mask[..., 60:140, 80:160] = 1
     return {"observation.images.top": torch.rand(1, 3, 224, 224), "observation.state": torch.randn(1, 14),
             "observation.language.tokens": torch.randint(0, hooks.TINY_VOCAB_SIZE, (1, tokens)),
             "observation.language.attention_mask": torch.ones(1, tokens, dtype=torch.bool),
             "observation.sdn_masks.top": mask}
+
+
+def mid_sized_diffusion(width: int, depth: int):
+    """A random Diffusion Policy whose UNet has ``depth`` resolutions, ``width`` wide at the first."""
+    import lerobot_sdn  # noqa: F401
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot_sdn.policies.diffusion.configuration_diffusion import DiffusionConfig
+    from lerobot_sdn.policies.diffusion.modeling_diffusion import DiffusionPolicy
+
+    cfg = DiffusionConfig(
+        input_features={"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 240, 320)),
+                        "observation.state": PolicyFeature(FeatureType.STATE, (14,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (14,))},
+        device="cpu", pretrained_backbone_weights=None, use_group_norm=True, crop_shape=(128, 160),
+        crop_is_random=False, n_obs_steps=2, horizon=64, n_action_steps=32,
+        down_dims=tuple(width * 2**i for i in range(depth)), noise_scheduler_type="DDIM", num_inference_steps=10,
+    )
+    torch.manual_seed(0)
+    return DiffusionPolicy(cfg).eval()
+
+
+def diffusion_observation():
+    mask = torch.zeros(1, 2, 1, 240, 320)
+    mask[..., 110:170, 150:210] = 1
+    return {"observation.images.top": torch.rand(1, 2, 3, 240, 320), "observation.state": torch.randn(1, 2, 14),
+            "observation.sdn_masks.top": mask}
+
+
+FAMILIES = {"pi0": (mid_sized_pi0, pi0_observation), "diffusion": (mid_sized_diffusion, diffusion_observation)}
+"""``--policy`` -> (model builder, one observation with its object mask)."""
 
 
 def median_seconds(fn, repeats: int) -> float:
@@ -77,9 +110,14 @@ def median_seconds(fn, repeats: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", choices=sorted(FAMILIES), default="pi0")
     parser.add_argument("--samples", type=int, nargs="+", default=[1, 4, 12, 24], help="values of N")
-    parser.add_argument("--width", type=int, default=256, help="PaliGemma LM width (expert: half)")
-    parser.add_argument("--depth", type=int, default=4, help="layers of the LM, the expert and SigLIP")
+    parser.add_argument("--width", type=int, default=None,
+                        help="pi0: PaliGemma LM width (expert: half), default 256; diffusion: first UNet width, "
+                             "default 128")
+    parser.add_argument("--depth", type=int, default=None,
+                        help="pi0: layers of the LM, the expert and SigLIP, default 4; diffusion: UNet resolutions, "
+                             "default 3")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--naive-max-n", type=int, default=24, help="skip the naive loop above this N")
@@ -88,22 +126,31 @@ def main(argv: list[str] | None = None) -> int:
 
     from lerobot.policies.common.flow_matching import euler_integrate
 
-    from lerobot_sdn.adapters.base import sample_candidates
+    from lerobot_sdn.adapters.base import SelfIntegratingSampler, sample_candidates
     from lerobot_sdn.corruption import negative_observation, stack_observations
     from lerobot_sdn.selection import select
 
-    policy = mid_sized_pi0(args.width, args.depth)
+    build, observation = FAMILIES[args.policy]
+    defaults = {"pi0": (256, 4), "diffusion": (128, 3)}[args.policy]
+    width, depth = args.width or defaults[0], args.depth or defaults[1]
+    policy = build(width, depth)
     sampler = policy.sdn_runner.sampler
     cfg = policy.config
     batch = observation()
     negative = negative_observation(batch, "mask", ["observation.images.top"])
     pair = stack_observations(batch, negative)
     params = sum(p.numel() for p in policy.parameters()) / 1e6
-    print(f"PI0 {params:.1f}M params (LM width {args.width}, depth {args.depth}), chunk {cfg.chunk_size}, "
-          f"{cfg.num_inference_steps} Euler steps, {args.threads} thread(s)")
+    print(f"{args.policy} {params:.1f}M params (width {width}, depth {depth}), {sampler.chunk_size} steps per "
+          f"chunk, {sampler.num_steps} denoising steps, {args.threads} thread(s)")
 
     def noise(rows: int, n: int):
-        return torch.randn(rows, n, cfg.chunk_size, cfg.max_action_dim)
+        return torch.randn(rows, n, sampler.chunk_size, sampler.noise_dim)
+
+    def integrate(prefix, x):
+        if isinstance(sampler, SelfIntegratingSampler):
+            return sampler.integrate(prefix, x, inference_delay=None, prev_chunk_left_over=None,
+                                     execution_horizon=None)
+        return euler_integrate(lambda x_t, t: sampler.velocity(prefix, x_t, t), x, sampler.num_steps)
 
     with torch.no_grad():
         plain = median_seconds(lambda: policy.predict_action_chunk(batch), args.repeats)
@@ -116,12 +163,12 @@ def main(argv: list[str] | None = None) -> int:
                 prefix = sampler.encode(obs).repeat(rows // (2 if obs is pair else 1))
                 x = noise(rows, 1).flatten(0, 1)
                 start = time.perf_counter()
-                euler_integrate(lambda x_t, t: sampler.velocity(prefix, x_t, t), x, sampler.num_steps)
+                integrate(prefix, x)
                 times.append(time.perf_counter() - start)
             return statistics.median(times[1:])
 
         euler_1 = euler_seconds(batch, 1)
-        print(f"plain call {plain * 1000:.0f} ms = prefix P {prefix_1 * 1000:.0f} ms + Euler E1 {euler_1 * 1000:.0f} ms "
+        print(f"plain call {plain * 1000:.0f} ms = prefix P {prefix_1 * 1000:.0f} ms + loop E1 {euler_1 * 1000:.0f} ms "
               f"(+ overhead); prefix at batch 2: {prefix_2 * 1000:.0f} ms\n")
         header = (f"{'N':>3} | {'SDN ms':>8} | {'SDN/plain':>9} | {'floor ms':>8} | {'SDN/floor':>9} | "
                   f"{'naive ms':>9} | {'naive/SDN':>9} | {'ideal':>6}")
