@@ -1,14 +1,14 @@
 #!/usr/bin/env python
-"""Build tiny, offline, REAL lerobot checkpoints for pi0, pi05, smolvla and diffusion (random weights, for tests).
+"""Tiny, offline, REAL lerobot checkpoints for pi0, pi05, smolvla, diffusion and xvla (random weights, tests).
 
 Each checkpoint folder is written by lerobot's own vanilla classes (``PI0Config``/``PI0Policy``,
 ``make_pi0_pre_post_processors``, ... and ``save_pretrained``) and holds::
 
-    config.json                      policy config (type pi0 | pi05 | smolvla)
+    config.json                      policy config (type pi0 | pi05 | smolvla | diffusion | xvla)
     model.safetensors                weights
     policy_preprocessor.json         + policy_preprocessor_step_*_normalizer_processor.safetensors (stats)
     policy_postprocessor.json        + policy_postprocessor_step_*_unnormalizer_processor.safetensors (stats)
-    tokenizer/                       pi0, pi05: tiny WordLevel tokenizer (preprocessor ``tokenizer_name``)
+    tokenizer/                       pi0, pi05, xvla: tiny WordLevel tokenizer (``tokenizer_name``)
     vlm/                             smolvla: tiny SmolVLMConfig + SmolVLMProcessor (``vlm_model_name``)
     (diffusion needs neither: its ResNet-18 encoder, random GroupNorm weights, and a small 1-D UNet)
     tiny_checkpoint.json             what this script built (informational, lerobot ignores it)
@@ -16,26 +16,30 @@ Each checkpoint folder is written by lerobot's own vanilla classes (``PI0Config`
 Features are ALOHA-shaped: ``observation.images.top`` VISUAL (3, H, W) (default 3x96x128),
 ``observation.state`` STATE (14,), ``action`` ACTION (14,). Dataset stats (mean/std/min/max/q01/q10/q50/
 q90/q99/count) are computed from synthetic ALOHA-like samples: PI0 and SmolVLA normalise with MEAN_STD,
-PI05 with QUANTILES, Diffusion Policy images with MEAN_STD and state/actions with MIN_MAX.
+PI05 with QUANTILES, Diffusion Policy images with MEAN_STD and state/actions with MIN_MAX, X-VLA state/actions
+with MEAN_STD (its preprocessor ImageNet-normalises the images itself).
 
-PATHS: ``tokenizer_name`` (pi0/pi05 preprocessor json) and ``vlm_model_name`` (smolvla config.json, and the
-smolvla preprocessor's ``tokenizer_name``) are ABSOLUTE paths into the checkpoint folder. Load the folder
-from where it was built; after moving it, rebuild it (it takes seconds).
+PATHS: ``tokenizer_name`` (pi0/pi05/xvla preprocessor json, xvla config.json) and ``vlm_model_name``
+(smolvla config.json, and the smolvla preprocessor's ``tokenizer_name``) are ABSOLUTE paths into the
+checkpoint folder. Load the folder from where it was built; after moving it, rebuild it (it takes seconds).
 
 HOOK: pi0/pi05 tiny checkpoints name the Gemma variants "tiny_paligemma"/"tiny_gemma_expert", which vanilla
 lerobot rejects. Loading them needs the TEST-ONLY hook ``scripts/offline_tiny/lerobot_tiny_hooks.py``:
 ``PYTHONPATH=scripts/offline_tiny`` for a subprocess, ``lerobot_tiny_hooks.install()`` in-process (this
-script installs it itself). smolvla needs no hook.
+script installs it itself). smolvla needs no hook, nor does xvla: every size of its Florence-2 backbone
+(DaViT vision tower, BART encoder) and of its action transformer is a config field (``florence_config`` is a
+dict, see ``TINY_FLORENCE``).
 
 The image features only declare key names and shapes: when lerobot-eval builds the policy with
 ``make_policy(cfg, env_cfg=...)``, it keeps the checkpoint's ``input_features`` (it only checks that the
 camera key sets overlap), overwrites ``output_features`` from the env config (``action`` (14,)), and PI0,
-PI05 and SmolVLA resize every camera image internally (``image_resolution``/``resize_imgs_with_padding``).
-So a 96x128 checkpoint runs on the aloha env's 480x640 frames.
+PI05, SmolVLA and X-VLA resize every camera image internally (``image_resolution`` /
+``resize_imgs_with_padding``). So a 96x128 checkpoint runs on the aloha env's 480x640 frames.
 
 CLI::
 
-    python scripts/tiny_checkpoints.py --out DIR --type pi0|pi05|smolvla|diffusion|all [--image-size H W] [--seed S]
+    python scripts/tiny_checkpoints.py --out DIR --type pi0|pi05|smolvla|diffusion|xvla|all \
+        [--image-size H W] [--seed S]
 
 writes ``DIR`` for one type and ``DIR/<type>`` for each type with ``--type all``.
 """
@@ -58,7 +62,7 @@ if str(_HOOK_DIR) not in sys.path:
 
 import lerobot_tiny_hooks  # noqa: E402
 
-POLICY_TYPES = ("pi0", "pi05", "smolvla", "diffusion")
+POLICY_TYPES = ("pi0", "pi05", "smolvla", "diffusion", "xvla")
 
 IMAGE_KEY = "observation.images.top"
 STATE_KEY = "observation.state"
@@ -91,6 +95,23 @@ _PUNCTUATION = tuple(".,;:!?-_'\"()[]/")
 # Tiny model settings (all configurable through build_tiny_checkpoint kwargs).
 PI_IMAGE_RESOLUTION = 64  # PI0/PI05 resize+pad target (multiple of the tiny SigLIP patch size, 16)
 SMOLVLA_IMAGE_SIZE = 64  # SmolVLA resize+pad target = tiny SmolVLM vision image_size
+XVLA_IMAGE_SIZE = 64  # X-VLA resize+pad target: 8x8 DaViT tokens (+1 temporal) per view after strides 4 and 2
+XVLA_WIDTH = 32  # projection_dim = BART d_model: X-VLA puts image tokens and word embeddings in one sequence
+TINY_FLORENCE: dict[str, dict] = {
+    # Florence-2 in transformers' native format (lerobot's XVLAConfig.get_florence_config builds it): a
+    # two-stage DaViT and a one-layer BART encoder (XVLAModel drops the decoder after building it).
+    "vision_config": dict(depths=[1, 1], patch_size=[7, 3], patch_stride=[4, 2], patch_padding=[3, 1],
+                          patch_prenorm=[False, True], embed_dim=[16, XVLA_WIDTH], num_heads=[1, 2],
+                          num_groups=[1, 2], window_size=4, projection_dim=XVLA_WIDTH,
+                          max_position_embeddings=XVLA_IMAGE_SIZE // 8, max_temporal_embeddings=4),
+    "text_config": dict(d_model=XVLA_WIDTH, encoder_layers=1, decoder_layers=1, encoder_attention_heads=2,
+                        decoder_attention_heads=2, encoder_ffn_dim=64, decoder_ffn_dim=64,
+                        max_position_embeddings=256),
+}
+TINY_XVLA_HEAD = dict(hidden_size=32, depth=2, num_heads=2, mlp_ratio=2.0, num_domains=1, len_soft_prompts=4,
+                      dim_time=8, max_len_seq=256)
+"""X-VLA's action transformer: the sequence holds the chunk, the VLM tokens (65 image + the instruction) and
+any further views' image tokens, well under ``max_len_seq``."""
 
 
 # ------------------------------------------------------------------------------------------------ tokenizer
@@ -294,14 +315,16 @@ def build_tiny_checkpoint(
     n_obs_steps: int = 2,
     noise_scheduler: str = "DDPM",
 ) -> Path:
-    """Write a tiny, offline lerobot checkpoint for ``policy_type`` (pi0 | pi05 | smolvla | diffusion) into
-    ``out_dir``.
+    """Write a tiny, offline lerobot checkpoint for ``policy_type`` (pi0 | pi05 | smolvla | diffusion | xvla)
+    into ``out_dir``.
 
     ``num_steps`` is the number of flow-matching Euler steps (``num_inference_steps`` for pi0/pi05,
-    ``num_steps`` for smolvla) or of denoising steps (``num_inference_steps`` of diffusion, DDPM by default:
-    ``noise_scheduler`` picks DDIM). Diffusion Policy's horizon is ``chunk_size`` and it reads
-    ``n_obs_steps`` frames. ``chunk_size`` defaults to 10 (16 for diffusion, whose UNet halves it twice). ``tokenizer_max_length`` defaults to 32 (pi0, smolvla) / 48 (pi05, whose
-    prompt also holds one token per state dim). Weights are drawn with ``torch.manual_seed(seed)``.
+    ``num_steps`` for smolvla, ``num_denoising_steps`` for xvla) or of denoising steps
+    (``num_inference_steps`` of diffusion, DDPM by default: ``noise_scheduler`` picks DDIM). Diffusion
+    Policy's horizon is ``chunk_size`` and it reads ``n_obs_steps`` frames. ``chunk_size`` defaults to 10 (16
+    for diffusion, whose UNet halves it twice). ``tokenizer_max_length`` defaults to 32 (pi0, smolvla, xvla) /
+    48 (pi05, whose prompt also holds one token per state dim). Weights are drawn with
+    ``torch.manual_seed(seed)``.
     Returns ``out_dir`` (resolved, absolute).
     """
     if policy_type not in POLICY_TYPES:
@@ -377,7 +400,7 @@ def build_tiny_checkpoint(
         )
         preprocessor, postprocessor = make_smolvla_pre_post_processors(config, dataset_stats=stats_t)
         extra = {"vlm": str(vlm_dir)}
-    else:
+    elif policy_type == "diffusion":
         from lerobot.policies.diffusion import DiffusionConfig as Config
         from lerobot.policies.diffusion import DiffusionPolicy as Policy
         from lerobot.policies.diffusion.processor_diffusion import make_diffusion_pre_post_processors
@@ -399,6 +422,33 @@ def build_tiny_checkpoint(
         )
         preprocessor, postprocessor = make_diffusion_pre_post_processors(config, dataset_stats=stats_t)
         extra = {}
+    else:
+        from lerobot.configs import NormalizationMode
+        from lerobot.policies.xvla import XVLAConfig as Config
+        from lerobot.policies.xvla import XVLAPolicy as Policy
+        from lerobot.policies.xvla.processor_xvla import make_xvla_pre_post_processors
+
+        tok_dir = out_dir / "tokenizer"
+        tokenizer.save_pretrained(tok_dir)
+        # the BART encoder's padding token is the tokenizer's, as bart-large's is for the released X-VLA
+        special = dict(pad_token_id=tokenizer.pad_token_id, bos_token_id=tokenizer.bos_token_id,
+                       eos_token_id=tokenizer.eos_token_id)
+        text = {**TINY_FLORENCE["text_config"], "vocab_size": lerobot_tiny_hooks.TINY_VOCAB_SIZE, **special}
+        config = Config(
+            florence_config={"vision_config": TINY_FLORENCE["vision_config"], "text_config": text, **special},
+            tokenizer_name=str(tok_dir),
+            tokenizer_max_length=tokenizer_max_length or 32,
+            action_mode="auto",  # X-VLA's mode for any robot: the 14 joints, padded to max_action_dim inside
+            num_denoising_steps=num_steps,
+            resize_imgs_with_padding=(XVLA_IMAGE_SIZE, XVLA_IMAGE_SIZE),
+            normalization_mapping={"VISUAL": NormalizationMode.IDENTITY, "STATE": NormalizationMode.MEAN_STD,
+                                   "ACTION": NormalizationMode.MEAN_STD},
+            **TINY_XVLA_HEAD,
+            **common,
+            **vla,
+        )
+        preprocessor, postprocessor = make_xvla_pre_post_processors(config, dataset_stats=stats_t)
+        extra = {"tokenizer": str(tok_dir)}
 
     torch.manual_seed(seed)
     policy = Policy(config)

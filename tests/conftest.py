@@ -49,3 +49,13 @@ def tiny_diffusion(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("tiny_diffusion")
     return {scheduler: build_tiny_checkpoint("diffusion", root / scheduler, num_steps=4, noise_scheduler=scheduler)
             for scheduler in ("DDPM", "DDIM")}
+
+
+@pytest.fixture(scope="session")
+def tiny_xvla(tmp_path_factory) -> Path:
+    """A tiny X-VLA checkpoint (seed 0, Florence-2 and transformer sized by config fields, 0.1M parameters),
+    image 3x96x128 resized to 64x64 inside, state/action 14 (padded to 32), chunk 10, 5 executed steps, 3 flow
+    steps, a local tokenizer."""
+    from tiny_checkpoints import build_tiny_checkpoint
+
+    return build_tiny_checkpoint("xvla", tmp_path_factory.mktemp("tiny_xvla") / "xvla")
