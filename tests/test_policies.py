@@ -1,7 +1,8 @@
 """SDN inside lerobot's PI0 / PI05 / SmolVLA, loaded from real (tiny) checkpoint folders.
 
 The reference everywhere is lerobot's own policy class, loaded from the same folder and called one noise at
-a time through its public ``predict_action_chunk(batch, noise=...)``.
+a time through its public ``predict_action_chunk(batch, noise=...)``. The tests that need no noise argument
+run X-VLA too (its candidates are checked in tests/xvla).
 """
 
 import importlib
@@ -16,7 +17,7 @@ import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's 
 from lerobot_sdn.corruption import mask_key, negative_observation
 
 IMAGE = "observation.images.top"
-VANILLA = {"pi0": "PI0Policy", "pi05": "PI05Policy", "smolvla": "SmolVLAPolicy"}
+VANILLA = {"pi0": "PI0Policy", "pi05": "PI05Policy", "smolvla": "SmolVLAPolicy", "xvla": "XVLAPolicy"}
 
 
 def vanilla_class(policy_type):
@@ -55,6 +56,11 @@ def checkpoint(request, tiny_checkpoints):
     return request.param, tiny_checkpoints[request.param]
 
 
+@pytest.fixture(params=["pi0", "pi05", "smolvla", "xvla"])
+def any_checkpoint(request, tiny_checkpoints, tiny_xvla):
+    return request.param, {**tiny_checkpoints, "xvla": tiny_xvla}[request.param]
+
+
 def test_batched_candidates_equal_vanilla_calls_one_noise_at_a_time(checkpoint):
     policy_type, folder = checkpoint
     sdn, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")
@@ -73,8 +79,8 @@ def test_batched_candidates_equal_vanilla_calls_one_noise_at_a_time(checkpoint):
     torch.testing.assert_close(step.chunk, step.positives[torch.arange(2), step.selection.index])
 
 
-def test_disabled_sdn_is_bit_identical_to_vanilla(checkpoint):
-    policy_type, folder = checkpoint
+def test_disabled_sdn_is_bit_identical_to_vanilla(any_checkpoint):
+    policy_type, folder = any_checkpoint
     plugin, cfg = load(folder)
     vanilla = vanilla_class(policy_type).from_pretrained(folder, config=cfg).eval()
     batch = observation(folder, cfg)
@@ -89,8 +95,8 @@ def test_disabled_sdn_is_bit_identical_to_vanilla(checkpoint):
     assert plugin.last_sdn_step is None
 
 
-def test_select_action_keeps_the_action_queue(checkpoint):
-    _, folder = checkpoint
+def test_select_action_keeps_the_action_queue(any_checkpoint):
+    _, folder = any_checkpoint
     policy, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2",
                        "--sdn.seed=3")
     batch = observation(folder, cfg)
@@ -107,8 +113,8 @@ def test_select_action_keeps_the_action_queue(checkpoint):
     assert policy.last_sdn_step.positives.shape == (2, 4, cfg.chunk_size, 14)
 
 
-def test_seeded_sdn_is_reproducible(checkpoint):
-    _, folder = checkpoint
+def test_seeded_sdn_is_reproducible(any_checkpoint):
+    _, folder = any_checkpoint
     chunks = []
     for _ in range(2):
         policy, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=3", "--sdn.knn_k=1", "--sdn.top_m=2",
@@ -117,8 +123,8 @@ def test_seeded_sdn_is_reproducible(checkpoint):
     assert torch.equal(chunks[0], chunks[1])
 
 
-def test_mask_corruption_without_masks_is_a_clear_error(checkpoint):
-    _, folder = checkpoint
+def test_mask_corruption_without_masks_is_a_clear_error(any_checkpoint):
+    _, folder = any_checkpoint
     policy, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")
     batch = observation(folder, cfg)
     del batch[mask_key(IMAGE)]
@@ -126,8 +132,8 @@ def test_mask_corruption_without_masks_is_a_clear_error(checkpoint):
         policy.select_action(batch)
 
 
-def test_wrong_noise_shape_is_refused(checkpoint):
-    _, folder = checkpoint
+def test_wrong_noise_shape_is_refused(any_checkpoint):
+    _, folder = any_checkpoint
     policy, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")
     with pytest.raises(ValueError, match="one noise per candidate"):
         policy.predict_action_chunk(observation(folder, cfg), noise=torch.randn(2, cfg.chunk_size, cfg.max_action_dim))

@@ -1,0 +1,1 @@
+"""X-VLA with SDN."""
