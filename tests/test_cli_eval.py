@@ -61,3 +61,17 @@ def test_lerobot_eval_runs_sdn_on_diffusion_policy_with_simulator_masks(tiny_dif
         assert "stage 1 skipped" not in log
         run = json.loads((out / "eval_info.json").read_text())["overall"]["sdn_metrics"]["run"]
         assert (run["policy_type"], run["method"], run["num_candidates"]) == ("diffusion", "sdn", 4)
+
+
+def test_lerobot_eval_runs_sdn_on_xvla_with_simulator_masks(tiny_xvla, tmp_path):
+    """X-VLA with the default mask corruption: 12 steps, 5 executed per chunk, so 3 replanning steps in each
+    of the 2 episodes (the 96x128 frames are resized to the tiny model's 64x64 inside X-VLA)."""
+    log = run_eval(tiny_xvla, tmp_path, "--eval.n_episodes=2", "--eval.batch_size=1",
+                   "--env.episode_length=12", "--env.observation_height=96", "--env.observation_width=128",
+                   "--policy.sdn.enable=true", "--policy.sdn.masking.source=simulator",
+                   "--policy.sdn.num_samples=4", "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2",
+                   env_type="aloha_fast_sdn")
+    assert len(re.findall(r"SDN picked \[\d+\] of 4", log)) == 6, log[-4000:]
+    assert "stage 1 skipped" not in log
+    run = json.loads((tmp_path / "eval_info.json").read_text())["overall"]["sdn_metrics"]["run"]
+    assert (run["policy_type"], run["method"], run["num_candidates"]) == ("xvla", "sdn", 4)
