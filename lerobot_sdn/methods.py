@@ -15,7 +15,7 @@ from typing import Protocol
 import torch
 from torch import Tensor
 
-from lerobot_sdn.adapters.base import CandidateSampler
+from lerobot_sdn.adapters.base import CandidateSampler, SelfIntegratingSampler
 from lerobot_sdn.baselines.guidance import (
     GuidedSampler,
     IdentityAttentionBranch,
@@ -164,6 +164,10 @@ class Guidance:
     def sampler(
         self, base: CandidateSampler, sdn: SDNConfig, generator: torch.Generator | None
     ) -> CandidateSampler:
+        if isinstance(base, SelfIntegratingSampler):
+            # the guided velocity would be integrated by lerobot's Euler loop, not the model's own
+            raise ValueError(f"sdn.method={self.name!r} guides lerobot's Euler integrator, and "
+                             f"{type(base).__name__} integrates with its own loop; use sdn, pcd or best_of_n_random")
         return GuidedSampler(base, self.branch(base, sdn, generator), getattr(sdn, self.name).weight)
 
     def choose(
