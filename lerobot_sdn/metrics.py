@@ -110,3 +110,22 @@ def mcnemar_exact(won: int, lost: int) -> float:
     n = won + lost
     tail = sum(math.comb(n, i) for i in range(min(won, lost) + 1)) / 2**n
     return min(1.0, 2 * tail)
+
+
+def mcnemar_power(pairs: int, discordance: float, difference: float, alpha: float = 0.05) -> float:
+    """Power of :func:`mcnemar_exact` at level ``alpha`` for ``pairs`` paired episodes, when a share
+    ``discordance`` of the pairs is discordant and the treated arm's success rate exceeds the base's by
+    ``difference`` (so a discordant pair is a win with probability ``1/2 + difference / (2 discordance)``).
+
+    Exact: the number of discordant pairs is binomial, and given it the wins are binomial."""
+    if not 0 < discordance <= 1 or abs(difference) > discordance:
+        raise ValueError(f"need 0 < discordance <= 1 and |difference| <= discordance, got {discordance}, "
+                         f"{difference}")
+    win = 0.5 + difference / (2 * discordance)
+    power = 0.0
+    for n in range(pairs + 1):
+        weight = math.comb(pairs, n) * discordance**n * (1 - discordance) ** (pairs - n)
+        rejected = sum(math.comb(n, w) * win**w * (1 - win) ** (n - w) for w in range(n + 1)
+                       if mcnemar_exact(w, n - w) < alpha)
+        power += weight * rejected
+    return power

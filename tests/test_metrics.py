@@ -253,3 +253,17 @@ def test_mcnemar_exact_by_hand():
     assert abs(mcnemar_exact(8, 2) - 112 / 1024) < 1e-15
     with pytest.raises(ValueError, match="discordant"):
         mcnemar_exact(-1, 2)
+
+
+def test_mcnemar_power_by_hand_and_against_simulation():
+    from lerobot_sdn.metrics import mcnemar_exact, mcnemar_power
+
+    # 5 pairs, all discordant, every one a win: the test rejects only at 5-0 or 0-5 (p = 1/16)
+    assert mcnemar_power(5, 1.0, 1.0, alpha=0.1) == 1.0
+    assert mcnemar_power(5, 1.0, 0.0, alpha=0.1) == 2 / 32  # the size of the test under the null
+    assert mcnemar_power(5, 1.0, 0.0, alpha=0.05) == 0.0  # 2/32 is not below 0.05
+    rng = np.random.default_rng(0)
+    discordant = rng.binomial(60, 0.4, size=4000)
+    wins = rng.binomial(discordant, 0.5 + 0.15 / 0.8)
+    simulated = np.mean([mcnemar_exact(w, n - w) < 0.05 for w, n in zip(wins, discordant)])
+    assert abs(mcnemar_power(60, 0.4, 0.15) - simulated) < 0.03
