@@ -267,3 +267,38 @@ def paired_difference(treated: Sequence[float], base: Sequence[float], z: float 
     mean = float(diffs.mean())
     half = z * float(diffs.std(ddof=1)) / np.sqrt(len(diffs))
     return mean, mean - half, mean + half
+
+
+TRAIN_LOG_FIELDS = ("step", "loss", "lr", "updt_s", "data_s")
+"""The columns of :func:`training_curve`."""
+
+_SUFFIXES = {"": 1, "K": 1e3, "M": 1e6}
+
+
+def _big_number(text: str) -> float:
+    """lerobot's ``format_big_number``, read back: ``"2K"`` is 1500 to 2499, returned as 2000."""
+    suffix = text[-1] if text[-1] in "KM" else ""
+    return float(text.removesuffix(suffix)) * _SUFFIXES[suffix]
+
+
+def training_curve(log: str, log_freq: int) -> list[dict[str, float]]:
+    """lerobot-train's logged steps (``step:100 smpl:2K ... loss:1.057 ... lr:1.0e-05 updt_s:0.979 ...``, one line
+    every ``log_freq`` steps from the run's first step) as rows of :data:`TRAIN_LOG_FIELDS`, in log order.
+
+    lerobot rounds step counts of 1000 and more to thousands (``step:2K``), so a row's step is its place in the
+    log times ``log_freq``, checked against the rounded value lerobot printed.
+    """
+    rows = []
+    for line in log.replace("\r", "\n").splitlines():
+        if "step:" not in line or "loss:" not in line:
+            continue
+        values = dict(item.split(":", 1) for item in line[line.index("step:"):].split() if ":" in item)
+        printed = _big_number(values["step"])
+        if rows and printed < rows[-1]["step"] - 1000:  # a resumed run's log starts again from its first step
+            raise ValueError(f"training_curve: step {values['step']} after {rows[-1]['step']:.0f}; read one run's log")
+        step = printed if printed < 1000 else (rows[-1]["step"] + log_freq if rows else printed)
+        if abs(step - printed) > (500 if printed >= 1000 else 0):
+            raise ValueError(f"training_curve: the {len(rows) + 1}th logged step is {values['step']}, not {step:.0f}; "
+                             f"is log_freq {log_freq}?")
+        rows.append({"step": step, **{key: float(values[key]) for key in TRAIN_LOG_FIELDS[1:] if key in values}})
+    return rows

@@ -5,7 +5,8 @@
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...]
-    run.py table --out DIR [--plot PNG]   # markdown table (and bar plot) of <DIR>/<condition>/eval_info.json
+    run.py table --out DIR [--reference base] [--plot PNG]   # markdown table (and plot) of <DIR>/<arm>/eval_info.json
+    run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
 
 Every run writes ``run_meta.json`` (argv, wall seconds, host, start time) next to lerobot's outputs.
 Run with MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1.
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from lerobot_sdn.experiments.closed_loop import (
     CONDITIONS,
+    TRAIN_LOG_FIELDS,
     DiffusionArch,
     EvalSpec,
     SmolVLAArch,
@@ -31,7 +33,9 @@ from lerobot_sdn.experiments.closed_loop import (
     eval_command,
     paired_difference,
     train_command,
+    training_curve,
 )
+from lerobot_sdn.metrics import mcnemar_exact
 
 
 def run_logged(argv: list[str], out_dir: Path) -> float:
@@ -65,35 +69,52 @@ def episodes(out_root: Path, condition: str) -> list[dict]:
     return sorted(rows, key=lambda row: row["episode_ix"])
 
 
+def paired(base: list[dict], arm: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The episodes both arms ran (same ``episode_ix``, hence the same seed), in episode order."""
+    common = sorted({row["episode_ix"] for row in base} & {row["episode_ix"] for row in arm})
+    by_base = {row["episode_ix"]: row for row in base}
+    by_arm = {row["episode_ix"]: row for row in arm}
+    return [by_base[i] for i in common], [by_arm[i] for i in common]
+
+
 def paired_delta(base: list[dict], arm: list[dict], key: str, scale: float = 1.0, digits: int = 4) -> str:
-    """``arm - base`` of ``key`` (times ``scale``; booleans count as 0/1), paired per seed, with its 95%
-    interval."""
-    if [row["episode_ix"] for row in arm] != [row["episode_ix"] for row in base]:
-        raise ValueError("arms were evaluated on different episodes")
+    """``arm - base`` of ``key`` (times ``scale``; booleans count as 0/1), paired per seed over the episodes both
+    ran, with its 95% interval."""
+    base, arm = paired(base, arm)
     mean, low, high = (scale * value for value in paired_difference(
         [float(row[key]) for row in arm], [float(row[key]) for row in base]))
     return f"{mean:+.{digits}f} [{low:+.{digits}f}, {high:+.{digits}f}]"
 
 
-def table(out_root: Path) -> str:
-    """Markdown table of the conditions evaluated under ``out_root`` (deltas paired per seed with ``base``)."""
-    header = ("| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base [95% CI] (seeds won/lost) "
-              "| avg max reward "
-              "| JerkRMS | ΔJerkRMS vs base [95% CI] | ATV | ΔATV vs base [95% CI] | latency ms (p50) | wall s |")
+def success_comparison(base: list[dict], arm: list[dict]) -> str:
+    """Paired success difference (points, 95% interval), seeds won / lost, exact McNemar p, over the common
+    episodes."""
+    base, arm = paired(base, arm)
+    won = sum(a["success"] and not b["success"] for a, b in zip(arm, base))
+    lost = sum(b["success"] and not a["success"] for a, b in zip(arm, base))
+    delta = paired_delta(base, arm, "success", scale=100.0, digits=1)
+    return f"{delta} (+{won}/-{lost} of {len(arm)}, McNemar p={mcnemar_exact(won, lost):.3g})"
+
+
+def table(out_root: Path, reference: str = "base") -> str:
+    """Markdown table of the conditions evaluated under ``out_root``, deltas paired per seed with ``reference``
+    (over the seeds both ran)."""
+    header = (f"| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs {reference} [95% CI] (seeds "
+              "won/lost, McNemar p) | avg max reward "
+              f"| JerkRMS | ΔJerkRMS vs {reference} [95% CI] | ATV | ΔATV vs {reference} [95% CI] | latency ms (p50) "
+              "| wall s |")
     rows = [header, "|---|---|---|---|---|---|---|---|---|---|---|"]
     runs = evaluated(out_root)
-    base = episodes(out_root, "base") if "base" in runs else None
+    base = episodes(out_root, reference) if reference in runs else None
     for condition, overall in runs.items():
         metrics = overall["sdn_metrics"]
         low, high = metrics["pc_success_ci95"]
         wall = json.loads((out_root / condition / "run_meta.json").read_text())["wall_s"]
         deltas = ["", "", ""]
-        if condition != "base" and base is not None:
+        if condition != reference and base is not None:
             arm = episodes(out_root, condition)
-            won = sum(a["success"] and not b["success"] for a, b in zip(arm, base))
-            lost = sum(b["success"] and not a["success"] for a, b in zip(arm, base))
-            deltas = [f"{paired_delta(base, arm, 'success', scale=100.0, digits=1)} (+{won}/-{lost} seeds)",
-                      paired_delta(base, arm, "jerk_rms"), paired_delta(base, arm, "atv")]
+            deltas = [success_comparison(base, arm), paired_delta(base, arm, "jerk_rms"),
+                      paired_delta(base, arm, "atv")]
         rows.append(
             f"| {condition} | {metrics['n_episodes']} | {metrics['pc_success']:.1f} [{low:.1f}, {high:.1f}] | "
             f"{deltas[0]} | {overall['avg_max_reward']:.2f} | {metrics['jerk_rms']:.4f} | {deltas[1]} | "
@@ -119,9 +140,9 @@ def plot(out_root: Path, png: Path) -> None:
     panels[0].bar(names, success, yerr=errors, capsize=4)
     panels[0].set_ylabel("success % (95% Wilson CI)")
     base = episodes(out_root, "base")
-    arms = {n: episodes(out_root, n) for n in names if n != "base"}
+    arms = {n: paired(base, episodes(out_root, n)) for n in names if n != "base"}
     for axis, key in zip(panels[1:], ("jerk_rms", "atv")):
-        deltas = [paired_difference([r[key] for r in rows], [r[key] for r in base]) for rows in arms.values()]
+        deltas = [paired_difference([r[key] for r in rows], [r[key] for r in ref]) for ref, rows in arms.values()]
         means = [mean for mean, _, _ in deltas]
         axis.bar(list(arms), means, yerr=[[m - lo for m, lo, _ in deltas], [hi - m for m, _, hi in deltas]], capsize=4)
         axis.axhline(0.0, color="black", linewidth=0.8)
@@ -130,6 +151,24 @@ def plot(out_root: Path, png: Path) -> None:
         axis.tick_params(axis="x", rotation=20)
     panels[0].figure.tight_layout()
     panels[0].figure.savefig(png, dpi=110)
+
+
+def plot_curve(rows: list[dict[str, float]], png: Path) -> None:
+    """Training loss (log scale) and learning rate against the step."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axis = plt.subplots(figsize=(7, 3.4))[1]
+    axis.semilogy([r["step"] for r in rows], [r["loss"] for r in rows], label="loss")
+    axis.set_xlabel("step")
+    axis.set_ylabel("training loss (log)")
+    lr_axis = axis.twinx()
+    lr_axis.plot([r["step"] for r in rows], [r["lr"] for r in rows], color="tab:orange", label="lr")
+    lr_axis.set_ylabel("learning rate")
+    axis.figure.tight_layout()
+    axis.figure.savefig(png, dpi=110)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -154,6 +193,8 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--n-episodes", type=int, default=EvalSpec.n_episodes)
     evaluate.add_argument("--seed", type=int, default=EvalSpec.seed)
     evaluate.add_argument("--batch-size", type=int, default=EvalSpec.batch_size)
+    evaluate.add_argument("--height", type=int, default=EvalSpec.height, help="camera height (as the training data)")
+    evaluate.add_argument("--width", type=int, default=EvalSpec.width, help="camera width (as the training data)")
     evaluate.add_argument("--n-action-steps", type=int, default=None,
                           help="actions executed per chunk (default: the checkpoint's)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
@@ -162,7 +203,13 @@ def main(argv: list[str] | None = None) -> None:
                           help="--policy.sdn.KEY=VALUE for the SDN conditions (default: corruption=state)")
     tab = sub.add_parser("table")
     tab.add_argument("--out", type=Path, required=True)
+    tab.add_argument("--reference", default="base", choices=CONDITIONS, help="the arm the deltas are paired with")
     tab.add_argument("--plot", type=Path, default=None, help="also write a bar plot (success, JerkRMS) here")
+    curve = sub.add_parser("curve")
+    curve.add_argument("--log", type=Path, required=True, help="the training run's log (<out>.log)")
+    curve.add_argument("--csv", type=Path, required=True)
+    curve.add_argument("--log-freq", type=int, required=True, help="the run's --log_freq (run_meta.json's argv)")
+    curve.add_argument("--plot", type=Path, default=None)
     args = parser.parse_args(argv)
 
     if args.command == "train":
@@ -178,11 +225,18 @@ def main(argv: list[str] | None = None) -> None:
         for condition in args.conditions:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
-                            n_action_steps=args.n_action_steps)
+                            n_action_steps=args.n_action_steps, height=args.height, width=args.width)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
         print(table(args.out))
+    elif args.command == "curve":
+        rows = training_curve(args.log.read_text(errors="replace"), args.log_freq)
+        lines = [",".join(TRAIN_LOG_FIELDS)] + [",".join(str(row.get(k, "")) for k in TRAIN_LOG_FIELDS) for row in rows]
+        args.csv.write_text("\n".join(lines) + "\n")
+        print(f"{len(rows)} logged steps -> {args.csv}")
+        if args.plot:
+            plot_curve(rows, args.plot)
     else:
-        print(table(args.out))
+        print(table(args.out, args.reference))
         if args.plot:
             plot(args.out, args.plot)
 

@@ -45,3 +45,30 @@ def test_replanning_interval_is_the_checkpoints_unless_set():
     assert not [f for f in flags("base") if f.startswith("--policy.n_action_steps")]
     spec = EvalSpec(Path("ckpt"), Path("out"), condition="sdn_full", n_action_steps=10)
     assert "--policy.n_action_steps=10" in eval_command(spec)
+
+
+def test_training_curve_reads_lerobot_train_log_lines():
+    from lerobot_sdn.experiments.closed_loop import training_curve
+
+    line = "INFO 2026-12-14 21:29:09 ot_train.py:641 step:{} smpl:2K ep:4 epch:0.02 loss:{} grdn:1.1 lr:1.0e-05 " \
+           "updt_s:1.136 data_s:1.487 smp/s:6"
+    printed = [str(s) for s in range(500, 1000, 500)] + ["1K", "2K", "2K"]  # lerobot rounds to thousands
+    log = "\rTraining: 99/20000\r".join(line.format(step, 1 / (i + 1)) for i, step in enumerate(printed))
+    rows = training_curve(log + "\nINFO something else\n", log_freq=500)
+    assert [row["step"] for row in rows] == [500, 1000, 1500, 2000]
+    assert rows[0] == {"step": 500.0, "loss": 1.0, "lr": 1e-05, "updt_s": 1.136, "data_s": 1.487}
+    with pytest.raises(ValueError, match="is log_freq 100"):
+        training_curve(log, log_freq=100)
+
+
+def test_diffusion_recipe_is_plain_lerobot_train_flags():
+    from lerobot_sdn.experiments.closed_loop import DiffusionArch, TrainSpec, train_command
+
+    argv = train_command(TrainSpec(Path("data"), Path("out"), DiffusionArch(), steps=20000, batch_size=16, lr=1e-4,
+                                   warmup_steps=500))
+    assert argv[0].endswith("lerobot-train") and "--policy.type=diffusion" in argv
+    for flag in ("--policy.pretrained_backbone_weights=null", "--policy.crop_shape=[128,160]",
+                 "--policy.crop_is_random=false", "--policy.horizon=64", "--policy.n_action_steps=32",
+                 "--policy.drop_n_last_frames=32", "--policy.down_dims=[64,128,256]", "--policy.use_amp=true",
+                 "--batch_size=16", "--steps=20000", "--policy.optimizer_lr=0.0001"):
+        assert flag in argv, flag
