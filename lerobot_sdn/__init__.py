@@ -1,19 +1,20 @@
 """Selected Diffusion Noise for LeRobot flow-matching policies.
 
 Importing the package (lerobot's CLIs do it through the ``lerobot_policy_sdn`` shim) registers the SDN-enabled
-policy types and makes checkpoints' ``sdn_config.json`` load with them.
+policy types, the plugin's env and robot types, and applies the plugin's patches of lerobot
+(:mod:`lerobot_sdn.integration`). It imports no simulator and no detector: those load when used.
 """
 
-import lerobot_sdn.envs  # noqa: F401 - registers --env.type=aloha_fast
-import lerobot_sdn.robots  # noqa: F401 - registers --robot.type=sim_aloha
-from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.evaluation.lerobot_eval_hook import install_eval_metrics
-from lerobot_sdn.masking import install_masking_hooks
-from lerobot_sdn.persistence import install_sidecar_loading
-from lerobot_sdn.policies import PI0Config, PI05Config, SmolVLAConfig
+from lerobot_sdn import integration
 
-install_sidecar_loading()
-install_masking_hooks()  # the object-masking step joins SDN policies' preprocessors at run time
-install_eval_metrics(only_if_loaded=True)  # lerobot-eval's eval_info.json gains sdn_metrics
+integration.check_lerobot_version()  # before any lerobot internal is touched
+
+import lerobot_sdn.envs  # noqa: E402, F401 - registers --env.type=aloha_fast
+import lerobot_sdn.masking  # noqa: E402, F401 - registers --env.type=aloha_sdn|aloha_fast_sdn, the masking step
+import lerobot_sdn.robots  # noqa: E402, F401 - registers --robot.type=sim_aloha
+from lerobot_sdn.config import SDNConfig  # noqa: E402
+from lerobot_sdn.policies import PI0Config, PI05Config, SmolVLAConfig  # noqa: E402 - takes the registry slots
+
+integration.install()
 
 __all__ = ["PI05Config", "PI0Config", "SDNConfig", "SmolVLAConfig"]

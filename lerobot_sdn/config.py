@@ -11,6 +11,7 @@ from lerobot_sdn.baselines.config import (
     PCDConfig,
     WhiteNoiseGuidanceConfig,
 )
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.config import MaskingConfig
 
 Corruption = Literal["mask", "text", "state"]
@@ -19,6 +20,15 @@ SCORES = ("paper", "official")
 CORRUPTIONS = ("mask", "text", "state")
 METHODS = ("sdn", "cfg", "wng", "acg", "pcd", "best_of_n_random")
 GUIDANCE_METHODS = ("cfg", "wng", "acg")
+
+
+def check_dims(name: str, dims: list[int], size: int) -> None:
+    """Raise :class:`SDNConfigError` unless every index of ``dims`` names one of ``size`` dimensions
+    (negative indices count from the end)."""
+    outside = [d for d in dims if not -size <= d < size]
+    if outside:
+        raise SDNConfigError(name, f"{outside} outside the policy's {size} action dims", f"use indices in "
+                             f"[{-size}, {size - 1}] (negative ones count from the end)")
 
 
 @dataclass
@@ -96,40 +106,61 @@ class SDNConfig:
     global generator like lerobot's sampler does."""
 
     def __post_init__(self) -> None:
-        def fail(name: str, message: str) -> None:
-            raise ValueError(f"sdn.{name}: {message}")
+        def fail(name: str, problem: str, fix: str) -> None:
+            raise SDNConfigError(f"sdn.{name}", problem, fix)
 
-        if self.stages not in STAGES:
-            fail("stages", f"{self.stages!r} is not one of {STAGES}")
-        if self.score not in SCORES:
-            fail("score", f"{self.score!r} is not one of {SCORES}")
-        if self.corruption not in CORRUPTIONS:
-            fail("corruption", f"{self.corruption!r} is not one of {CORRUPTIONS}")
-        if self.method not in METHODS:
-            fail("method", f"{self.method!r} is not one of {METHODS}")
+        def choose(name: str, allowed: tuple[str, ...]) -> None:
+            value = getattr(self, name)
+            if value not in allowed:
+                fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.{name} to one of them")
+
+        for name, allowed in (("stages", STAGES), ("score", SCORES), ("corruption", CORRUPTIONS),
+                              ("method", METHODS)):
+            choose(name, allowed)
         for name in ("cfg", "wng", "acg", "pcd"):
             getattr(self, name).check(f"sdn.{name}")
         if self.method == "pcd" and self.num_samples < 2:
             fail("num_samples", f"method='pcd' estimates densities over candidates: needs at least 2, got "
-                 f"{self.num_samples}")
+                 f"{self.num_samples}", "raise --policy.sdn.num_samples")
         if self.num_samples < 1:
-            fail("num_samples", f"must be at least 1, got {self.num_samples}")
+            fail("num_samples", f"must be at least 1, got {self.num_samples}", "raise --policy.sdn.num_samples")
         if self.uses_grounding:
             if self.num_samples < 2:
                 fail("num_samples", f"stages={self.stages!r} compares candidates: needs at least 2, got "
-                     f"{self.num_samples}")
+                     f"{self.num_samples}", "raise --policy.sdn.num_samples or set --policy.sdn.stages=smoothness")
             if not 0 < self.knn_k < self.num_samples:
-                fail("knn_k", f"must be in [1, num_samples - 1] = [1, {self.num_samples - 1}], got {self.knn_k}")
+                fail("knn_k", f"must be in [1, num_samples - 1] = [1, {self.num_samples - 1}], got {self.knn_k}",
+                     "lower --policy.sdn.knn_k or raise --policy.sdn.num_samples")
         if self.uses_grounding and self.uses_smoothness and not 0 < self.top_m <= self.num_samples:
-            fail("top_m", f"must be in [1, num_samples] = [1, {self.num_samples}], got {self.top_m}")
+            fail("top_m", f"must be in [1, num_samples] = [1, {self.num_samples}], got {self.top_m}",
+                 "lower --policy.sdn.top_m or raise --policy.sdn.num_samples")
         if self.mask_pad_px < 0:
-            fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}")
+            fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}", "set --policy.sdn.mask_pad_px=0 or more")
         if self.energy_weight < 0:
-            fail("energy_weight", f"must be >= 0, got {self.energy_weight}")
+            fail("energy_weight", f"must be >= 0, got {self.energy_weight}",
+                 "set --policy.sdn.energy_weight=0 or more")
         for name in ("grounding_horizon", "smoothness_horizon"):
             value = getattr(self, name)
             if value is not None and value < 1:
-                fail(name, f"must be positive, got {value}")
+                fail(name, f"must be positive, got {value}",
+                     f"set --policy.sdn.{name} to a number of steps, or leave it out for the default")
+
+    def check_for_policy(self, chunk_size: int, n_action_steps: int, action_dim: int | None) -> None:
+        """The checks that need the policy: the method runs, horizons fit the chunk, dimension indices exist.
+
+        ``action_dim`` is ``None`` while the policy's features are not known yet (``--policy.type`` before
+        lerobot reads them from the dataset or env); the policy checks again when it is built.
+        """
+        if self.method != "sdn" and not self.enable:
+            raise SDNConfigError("sdn.method", f"{self.method!r} is set but sdn.enable is false, so lerobot's own "
+                                 "sampler would run instead", "add --policy.sdn.enable=true")
+        self.horizons(chunk_size, n_action_steps)
+        if action_dim is not None:
+            for name, dims in (("ignore_action_dims", self.ignore_action_dims), ("pcd.base_dims", self.pcd.base_dims)):
+                check_dims(f"sdn.{name}", dims, action_dim)
+            if self.uses_smoothness and len({d % action_dim for d in self.ignore_action_dims}) == action_dim:
+                raise SDNConfigError("sdn.ignore_action_dims", f"{self.ignore_action_dims} leaves none of the "
+                                     f"{action_dim} action dims to score", "ignore fewer dimensions")
 
     @property
     def uses_grounding(self) -> bool:
@@ -155,16 +186,18 @@ class SDNConfig:
         """``(grounding_horizon, smoothness_horizon)`` resolved and checked against the policy's chunk."""
         grounding = self.grounding_horizon or n_action_steps
         smoothness = self.smoothness_horizon or chunk_size
-        if grounding > chunk_size:
-            raise ValueError(f"sdn.grounding_horizon: {grounding} exceeds the policy's chunk_size {chunk_size}")
-        if smoothness > chunk_size:
-            raise ValueError(f"sdn.smoothness_horizon: {smoothness} exceeds the policy's chunk_size {chunk_size}")
+        for name, value in (("grounding_horizon", grounding), ("smoothness_horizon", smoothness)):
+            if value > chunk_size:
+                raise SDNConfigError(f"sdn.{name}", f"{value} exceeds the policy's chunk_size {chunk_size}",
+                                     f"set --policy.sdn.{name} to at most {chunk_size}")
         if self.uses_smoothness:
             minimum = 4 if self.score == "paper" else 3
             if smoothness < minimum:
-                raise ValueError(f"sdn.smoothness_horizon: the {self.score} smoothness score needs at least "
-                                 f"{minimum} steps, got {smoothness}")
+                raise SDNConfigError("sdn.smoothness_horizon", f"the {self.score} smoothness score needs at least "
+                                     f"{minimum} steps, got {smoothness}",
+                                     f"set --policy.sdn.smoothness_horizon to {minimum} or more")
             if smoothness <= n_action_steps < chunk_size:
-                raise ValueError(f"sdn.smoothness_horizon: {smoothness} must extend past the {n_action_steps} "
-                                 f"executed steps (up to chunk_size {chunk_size})")
+                raise SDNConfigError("sdn.smoothness_horizon", f"{smoothness} must extend past the "
+                                     f"{n_action_steps} executed steps (up to chunk_size {chunk_size})",
+                                     f"set --policy.sdn.smoothness_horizon in [{n_action_steps + 1}, {chunk_size}]")
         return grounding, smoothness

@@ -17,7 +17,8 @@ from torch import Tensor
 
 from lerobot_sdn.adapters.base import CandidateSampler, draw_noise, sample_candidates
 from lerobot_sdn.corruption import negative_observation, stack_observations
-from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
+from lerobot_sdn.finite import check_candidates, check_observation
+from lerobot_sdn.masking.missing import missing_objects
 from lerobot_sdn.methods import METHODS, Choice
 from lerobot_sdn.selection import SelectionResult
 
@@ -109,6 +110,9 @@ class SelectedDiffusionNoise:
         unknown = set(rtc_kwargs) - {"inference_delay", "prev_chunk_left_over", "execution_horizon"}
         if unknown:
             raise TypeError(f"SDN got unexpected keyword arguments {sorted(unknown)}")
+        check_observation(batch)
+        masked = sdn.uses_negatives and sdn.corruption == "mask"
+        missing = missing_objects(batch, image_keys, sdn.masking) if masked else None
 
         method = METHODS[sdn.method]
         sampler = method.sampler(self.sampler, sdn, self.generator)
@@ -122,12 +126,14 @@ class SelectedDiffusionNoise:
             positives, negatives = both[:b], both[b:]
         else:
             positives, negatives = sample_candidates(sampler, batch, noise, **rtc_kwargs), None
+        check_candidates("real", positives)
+        if negatives is not None:
+            check_candidates("negative", negatives)
 
         horizons = (grounding_horizon, smoothness_horizon)
         choice = method.choose(positives, negatives, sdn, horizons, self.generator)
-        missing = batch.get(MASKS_MISSING_KEY) if sdn.uses_negatives and sdn.corruption == "mask" else None
-        if missing is not None and bool(missing.any()):
-            choice = self._without_grounding(choice, missing.to(positives.device).bool(), positives, horizons)
+        if missing is not None:
+            choice = self._without_grounding(choice, missing.to(positives.device), positives, horizons)
         result = SDNStep(choice.chunk, positives, negatives, choice.selection, noise, time.perf_counter() - start,
                          sdn.method)
         logger.info(result.summary())
@@ -136,7 +142,7 @@ class SelectedDiffusionNoise:
     def _without_grounding(
         self, choice: Choice, missing: Tensor, positives: Tensor, horizons: tuple[int, int]
     ) -> Choice:
-        """The masking step found no object for the ``missing`` environments (their masks are empty, so their
+        """The ``missing`` environments have no object to hide (see :mod:`lerobot_sdn.masking.missing`: their
         negatives say nothing): those run stage 2 alone, as ``masking.on_missing_object='smoothness_only'`` allows."""
         sdn = self.policy_config.sdn
         if sdn.method != "sdn":

@@ -25,7 +25,8 @@ import numpy as np
 from gym_aloha.constants import FPS, JOINTS
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sdn.envs.aloha_fast import GYM_TASKS, TASK_DESCRIPTIONS, FastAlohaEnv
+from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
+from lerobot_sdn.envs.configs import GYM_TASKS, TASK_DESCRIPTIONS
 from lerobot_sdn.envs.scripted_expert import joint_trajectory, load_mocap_model, replay_rewards
 
 IMAGE_KEY = "observation.images.top"

@@ -17,6 +17,10 @@ import lerobot_tiny_hooks  # noqa: E402  (scripts/offline_tiny; a no-op for ever
 
 lerobot_tiny_hooks.install()
 
+# The plugin loads before any test module binds lerobot's factory functions by name, as it does in lerobot's
+# CLIs (whose own by-name bindings the plugin rebinds, see lerobot_sdn.integration).
+import lerobot_sdn  # noqa: E402, F401
+
 
 @pytest.fixture(scope="session")
 def tiny_checkpoints(tmp_path_factory) -> dict[str, Path]:

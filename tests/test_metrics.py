@@ -122,7 +122,7 @@ def test_policy_records_every_replanning_step_with_its_diagnostics(pi0_with_reco
     steps = []
     policy.sdn_step_listeners.append(steps.append)
     recorder = ReplanRecorder()
-    policy.sdn_recorder = recorder
+    policy.sdn_step_listeners.append(recorder)
     recorder.start_rollout()
     policy.reset()
     with torch.no_grad():
@@ -153,7 +153,7 @@ def test_plain_sampler_records_latency_only(tiny_checkpoints):
     folder = tiny_checkpoints["pi0"]
     policy, cfg = load(folder)
     recorder = ReplanRecorder()
-    policy.sdn_recorder = recorder
+    policy.sdn_step_listeners.append(recorder)
     policy.reset()
     with torch.no_grad():
         for _ in range(3):
@@ -169,9 +169,10 @@ def test_lerobot_eval_hook_measures_the_executed_actions(tiny_checkpoints, tmp_p
     from lerobot.policies.factory import make_policy, make_pre_post_processors
     from lerobot.scripts import lerobot_eval
 
-    from lerobot_sdn.evaluation.lerobot_eval_hook import install_eval_metrics
+    from lerobot_sdn import integration
 
-    install_eval_metrics()
+    integration.install(["lerobot.scripts.lerobot_eval:rollout", "lerobot.scripts.lerobot_eval:eval_policy_all"],
+                        import_targets=True)
     captured = []
     hooked_rollout = lerobot_eval.rollout
 
@@ -211,7 +212,7 @@ def test_lerobot_eval_hook_measures_the_executed_actions(tiny_checkpoints, tmp_p
             start_seed=0,
         )
 
-    assert len(captured) == 2 and policy.sdn_recorder is None  # two batches of 2 for 3 episodes; detached
+    assert len(captured) == 2 and policy.sdn_step_listeners == []  # two batches of 2 for 3 episodes; detached
     actions = torch.cat([d["action"] for d in captured]).numpy()
     done = torch.cat([d["done"] for d in captured]).numpy()
     task = info["per_task"][0]["metrics"]

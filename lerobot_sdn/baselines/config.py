@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from lerobot_sdn.errors import SDNConfigError
 
-def _fail(name: str, message: str) -> None:
-    raise ValueError(f"{name}: {message}")
+
+def _fail(name: str, message: str, fix: str) -> None:
+    raise SDNConfigError(name, message, fix)
 
 
 @dataclass
@@ -23,9 +25,9 @@ class GuidanceConfig:
     (the peers' ``scale`` is ``1 + weight``)."""
 
     def check(self, name: str) -> None:
-        """Raise ``ValueError`` naming ``<name>.<field>`` for a bad value."""
+        """Raise :class:`~lerobot_sdn.errors.SDNConfigError` naming ``<name>.<field>`` for a bad value."""
         if not self.weight >= 0:
-            _fail(f"{name}.weight", f"must be >= 0, got {self.weight}")
+            _fail(f"{name}.weight", f"must be >= 0, got {self.weight}", f"set --policy.{name}.weight=0 or more")
 
 
 @dataclass
@@ -39,9 +41,10 @@ class LayerGuidanceConfig(GuidanceConfig):
     def check(self, name: str) -> None:
         super().check(name)
         if not self.layers:
-            _fail(f"{name}.layers", "must name at least one layer")
+            _fail(f"{name}.layers", "must name at least one layer", f"list layers in --policy.{name}.layers")
         if min(self.layers) < 0 or len(set(self.layers)) != len(self.layers):
-            _fail(f"{name}.layers", f"must be distinct non-negative layer indices, got {self.layers}")
+            _fail(f"{name}.layers", f"must be distinct non-negative layer indices, got {self.layers}",
+                  "name each layer once, counting from 0")
 
 
 @dataclass
@@ -54,7 +57,7 @@ class WhiteNoiseGuidanceConfig(LayerGuidanceConfig):
     def check(self, name: str) -> None:
         super().check(name)
         if not self.noise_std > 0:
-            _fail(f"{name}.noise_std", f"must be > 0, got {self.noise_std}")
+            _fail(f"{name}.noise_std", f"must be > 0, got {self.noise_std}", f"set --policy.{name}.noise_std above 0")
 
 
 @dataclass
@@ -77,10 +80,12 @@ class PCDConfig:
     end-effector dims; ``[6, 13]`` for ALOHA); negative indices count from the end."""
 
     def check(self, name: str) -> None:
-        """Raise ``ValueError`` naming ``<name>.<field>`` for a bad value."""
+        """Raise :class:`~lerobot_sdn.errors.SDNConfigError` naming ``<name>.<field>`` for a bad value."""
         if not self.alpha >= 0:
-            _fail(f"{name}.alpha", f"must be >= 0, got {self.alpha}")
+            _fail(f"{name}.alpha", f"must be >= 0, got {self.alpha}", f"set --policy.{name}.alpha=0 or more")
         if not self.bandwidth_factor > 0:
-            _fail(f"{name}.bandwidth_factor", f"must be > 0, got {self.bandwidth_factor}")
+            _fail(f"{name}.bandwidth_factor", f"must be > 0, got {self.bandwidth_factor}",
+                  f"set --policy.{name}.bandwidth_factor above 0")
         if not 0 <= self.keep_threshold <= 1:
-            _fail(f"{name}.keep_threshold", f"must be in [0, 1], got {self.keep_threshold}")
+            _fail(f"{name}.keep_threshold", f"must be in [0, 1], got {self.keep_threshold}",
+                  f"set --policy.{name}.keep_threshold in [0, 1]")

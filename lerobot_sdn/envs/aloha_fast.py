@@ -10,38 +10,24 @@ render at any resolution: about 4 steps/s. This variant changes rendering only:
   to gym-aloha (stock observations are always 480x640).
 
 The physics (XML model, control, reset, reward) is gym-aloha's own, so a state trajectory is bit-identical to
-the stock env's for the same seed and actions. The env is built inside ``gym.make`` from a gym id that this
-module registers, so lerobot-eval's async vector envs (subprocesses) get it too: unpickling the config in a
-subprocess imports this module, which registers the ids there.
+the stock env's for the same seed and actions. The env is built inside ``gym.make`` from a gym id that
+:mod:`lerobot_sdn.envs.configs` registers without importing this module (which imports the simulator).
 """
 
 from __future__ import annotations
 
 import collections
-from dataclasses import dataclass
 
-import gymnasium as gym
 from dm_control import mujoco
 from dm_control.rl import control
 from gym_aloha.constants import ASSETS_DIR, DT
 from gym_aloha.env import AlohaEnv as GymAlohaEnv
 from gym_aloha.tasks.sim import InsertionTask, TransferCubeTask
-from lerobot.envs.configs import AlohaEnv, EnvConfig
 
-GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
-"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and ``.../AlohaInsertion-v0``."""
+from lerobot_sdn.envs.configs import TASK_DESCRIPTIONS, AlohaFastEnv  # noqa: F401 - AlohaFastEnv: its config
 
 OBSERVED_CAMERAS = ("top",)
 """The cameras gym-aloha's observations return (``_format_raw_obs`` reads ``images["top"]`` only)."""
-
-GYM_TASKS = {"AlohaTransferCube-v0": "transfer_cube", "AlohaInsertion-v0": "insertion"}
-"""gym-aloha gym id (without namespace) -> gym-aloha task name."""
-
-TASK_DESCRIPTIONS = {
-    "transfer_cube": "pick up the cube and hand it to the other arm",
-    "insertion": "insert the peg into the socket",
-}
-"""Default natural-language instruction per gym-aloha task (the env's ``task_description``)."""
 
 
 class _ObservedCamerasOnly:
@@ -122,66 +108,3 @@ class FastAlohaEnv(GymAlohaEnv):
 
     def _make_env_task(self, task_name: str) -> control.Environment:
         return make_joint_env(task_name, self.observation_height, self.observation_width)
-
-
-def register_gym_ids() -> None:
-    """Register ``GYM_NAMESPACE/<gym-aloha id>`` for both tasks (idempotent)."""
-    for gym_name, task in GYM_TASKS.items():
-        gym_id = f"{GYM_NAMESPACE}/{gym_name}"
-        if gym_id not in gym.registry:
-            gym.register(
-                id=gym_id,
-                entry_point=f"{__name__}:FastAlohaEnv",
-                max_episode_steps=300,  # as gym-aloha; lerobot passes its own episode_length
-                nondeterministic=True,
-                kwargs={"obs_type": "pixels", "task": task},
-            )
-
-
-register_gym_ids()
-
-
-@EnvConfig.register_subclass("aloha_fast")
-@dataclass
-class AlohaFastEnv(AlohaEnv):
-    """lerobot's ``aloha`` env config on the fast-rendering env; ``observation_height/width`` take effect.
-
-    Same tasks (``--env.task=AlohaTransferCube-v0|AlohaInsertion-v0``), features, fps and episode length as
-    ``--env.type=aloha``.
-    """
-
-    visualization_height: int = 480
-    """Height of ``env.render()`` frames (lerobot-eval's videos); gym-aloha's default."""
-
-    visualization_width: int = 640
-    """Width of ``env.render()`` frames (lerobot-eval's videos); gym-aloha's default."""
-
-    task_description: str | None = None
-    """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task."""
-
-    def __post_init__(self) -> None:
-        if self.task not in GYM_TASKS:
-            raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
-        for name in ("observation_height", "observation_width", "visualization_height", "visualization_width"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
-        super().__post_init__()
-
-    @property
-    def package_name(self) -> str:
-        return __name__
-
-    @property
-    def gym_id(self) -> str:
-        return f"{GYM_NAMESPACE}/{self.task}"
-
-    @property
-    def gym_kwargs(self) -> dict:
-        return {
-            **super().gym_kwargs,
-            "observation_height": self.observation_height,
-            "observation_width": self.observation_width,
-            "visualization_height": self.visualization_height,
-            "visualization_width": self.visualization_width,
-            "task_description": self.task_description,
-        }

@@ -1,9 +1,9 @@
 """Adds the plugin's metrics to ``lerobot-eval``: ``eval_info.json`` gains them, the log prints them.
 
 lerobot-eval only calls ``policy.select_action`` and writes ``eval_info.json`` itself, from what
-``eval_policy_all`` returns. Two names of ``lerobot.scripts.lerobot_eval`` are wrapped (looked up at call
-time, so the wrappers take effect when the plugin is imported before ``eval_main`` runs, as lerobot's plugin
-discovery does); lerobot's own keys are left as they are:
+``eval_policy_all`` returns. Two names of ``lerobot.scripts.lerobot_eval`` are wrapped (see
+:mod:`lerobot_sdn.integration`; looked up at call time, so the wrappers take effect when the plugin is imported
+before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot's own keys are left as they are:
 
 - ``rollout``: after each batched rollout, the executed actions it returns (as sent to ``env.step``) give
   per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics.
@@ -15,17 +15,15 @@ discovery does); lerobot's own keys are left as they are:
 Policy-side metrics need an SDN-capable policy type and ``--env.max_parallel_tasks=1`` (tasks evaluated in
 parallel threads share the policy, so its steps could not be told apart); otherwise they are ``null``.
 Importing ``lerobot_sdn`` installs the wrappers only where lerobot-eval is already loaded (its console script,
-``python -m lerobot.scripts.lerobot_eval``, lerobot-train), since importing it costs seconds elsewhere.
+``python -m lerobot.scripts.lerobot_eval``), since importing it costs seconds elsewhere.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib
 import inspect
 import json
 import logging
-import sys
 import threading
 from collections import defaultdict
 from collections.abc import Callable
@@ -48,8 +46,6 @@ logger = logging.getLogger("lerobot_sdn")
 FAN_FILE = "sdn_candidate_fan.json"
 """Sidecar of ``eval_info.json`` with one replanning step's candidates (see ``CandidateFan``)."""
 
-_WRAPPED = "_sdn_metrics"
-
 
 def run_description(policy: Any) -> dict[str, Any]:
     """What ran: the policy type and the test-time method (``base`` for lerobot's own sampler)."""
@@ -71,7 +67,7 @@ class EvalCollector:
         self.task_of = {
             id(env): (group, task_id) for group, tasks in envs.items() for task_id, env in tasks.items()
         }
-        self.recorder = ReplanRecorder() if records_policy and hasattr(policy, "sdn_recorder") else None
+        self.recorder = ReplanRecorder() if records_policy and hasattr(policy, "sdn_step_listeners") else None
         self.episodes: dict[tuple, list[EpisodeMetrics]] = defaultdict(list)
         self.replan_seconds: dict[tuple, list[float]] = defaultdict(list)
         self.fps: float | None = None
@@ -129,7 +125,8 @@ class EvalCollector:
         info["overall"]["sdn_metrics"] = overall
 
 
-def _wrap_rollout(original: Callable) -> Callable:
+def recording_rollouts(original: Callable) -> Callable:
+    """lerobot-eval's ``rollout`` that hands each rollout's executed actions to the running collector."""
     signature = inspect.signature(original)
 
     @functools.wraps(original)
@@ -143,7 +140,6 @@ def _wrap_rollout(original: Callable) -> Callable:
         collector.end_rollout(env, data)
         return data
 
-    setattr(rollout, _WRAPPED, True)
     return rollout
 
 
@@ -164,7 +160,8 @@ def _output_dir(arguments: dict[str, Any]) -> Path | None:
     return None
 
 
-def _wrap_eval_policy_all(original: Callable) -> Callable:
+def adding_sdn_metrics(original: Callable) -> Callable:
+    """lerobot-eval's ``eval_policy_all`` whose result gains ``sdn_metrics`` (see the module docstring)."""
     signature = inspect.signature(original)
 
     @functools.wraps(original)
@@ -178,13 +175,13 @@ def _wrap_eval_policy_all(original: Callable) -> Callable:
         )
         _active.collector = collector
         if collector.recorder is not None:
-            policy.sdn_recorder = collector.recorder
+            policy.sdn_step_listeners.append(collector.recorder)
         try:
             info = original(*args, **kwargs)
         finally:
             _active.collector = None
             if collector.recorder is not None:
-                policy.sdn_recorder = None
+                policy.sdn_step_listeners.remove(collector.recorder)
         collector.add_to(info, policy)
         _write_fan(collector, _output_dir(arguments))
         for group, summary in info["per_group"].items():
@@ -192,7 +189,6 @@ def _wrap_eval_policy_all(original: Callable) -> Callable:
         logger.info(format_summary("overall", info["overall"]["sdn_metrics"]))
         return info
 
-    setattr(eval_policy_all, _WRAPPED, True)
     return eval_policy_all
 
 
@@ -202,27 +198,3 @@ def _write_fan(collector: EvalCollector, output_dir: Path | None) -> None:
         return
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / FAN_FILE).write_text(json.dumps(fan.to_json()))
-
-
-_EVAL_MODULE = "lerobot.scripts.lerobot_eval"
-
-
-def _loaded_eval_modules() -> list[Any]:
-    modules = [sys.modules[_EVAL_MODULE]] if _EVAL_MODULE in sys.modules else []
-    main = sys.modules.get("__main__")
-    if getattr(getattr(main, "__spec__", None), "name", None) == _EVAL_MODULE:  # python -m lerobot.scripts...
-        modules.append(main)
-    return modules
-
-
-def install_eval_metrics(*, only_if_loaded: bool = False) -> None:
-    """Wrap ``rollout`` and ``eval_policy_all`` of lerobot-eval's module (once); with ``only_if_loaded`` only
-    where it is already imported, else it is imported first."""
-    modules = _loaded_eval_modules()
-    if not modules and not only_if_loaded:
-        modules = [importlib.import_module(_EVAL_MODULE)]
-    for module in modules:
-        if not getattr(module.eval_policy_all, _WRAPPED, False):
-            module.eval_policy_all = _wrap_eval_policy_all(module.eval_policy_all)
-        if not getattr(module.rollout, _WRAPPED, False):
-            module.rollout = _wrap_rollout(module.rollout)

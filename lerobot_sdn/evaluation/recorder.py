@@ -1,7 +1,8 @@
-"""What a policy records about its own replanning steps while ``policy.sdn_recorder`` is set.
+"""What a policy records about its own replanning steps while a :class:`ReplanRecorder` listens to it.
 
-The policy mixin times every ``select_action`` call and tells the recorder whether the call computed a new
-chunk (its action queue was empty). For those calls the recorder keeps the latency and, when a method of
+With the recorder in ``policy.sdn_step_listeners``, the policy mixin hands it every SDN step, times every
+``select_action`` call and tells the recorder whether the call computed a new chunk (its action queue was
+empty). For those calls the recorder keeps the latency and, when a method of
 ``sdn.method`` ran, per-environment diagnostics of the choice; the first such step's candidates are kept as
 the "candidate fan" for plots. Everything here is in the policy's output space (normalised actions).
 """
@@ -105,15 +106,20 @@ class ReplanRecorder:
     replans: list[ReplanRecord] = field(default_factory=list)
     fan: CandidateFan | None = None
     calls: int = 0
+    _step: SDNStep | None = field(default=None, repr=False)
+    """The SDN step of the ``select_action`` call in progress (none when lerobot's sampler ran)."""
 
     def start_rollout(self) -> None:
         self.replans = []
         self.calls = 0
 
+    def __call__(self, step: SDNStep) -> None:
+        self._step = step
+
     def after_select_action(self, policy: Any, replanned: bool, seconds: float) -> None:
         """Called by the policy after each ``select_action``; ``replanned`` when the call computed a chunk."""
+        step, self._step = self._step, None
         if replanned:
-            step = policy.last_sdn_step if policy.sdn_enabled else None
             diagnostics = None if step is None else step_diagnostics(step, policy.config)
             self.replans.append(ReplanRecord(self.calls, seconds, diagnostics))
             if step is not None and self.fan is None:

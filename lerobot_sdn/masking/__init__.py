@@ -1,15 +1,14 @@
 """Object masks for SDN's negative observation: detection, tracking, simulator ground truth.
 
-Importing this package registers the ``sdn_object_masking`` processor step and the ``aloha_sdn`` env type;
-heavy dependencies (transformers models, MuJoCo) load only when used.
+Importing this package registers the ``sdn_object_masking`` processor step and the ``aloha_sdn`` and
+``aloha_fast_sdn`` env types; heavy dependencies (transformers models, MuJoCo) load only when used.
 """
 
 from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.masking.episodes import notify_episode_start
-from lerobot_sdn.masking.hooks import install_masking_hooks, uninstall_masking_hooks
 from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, MASKS_PREFIX, mask_key
 from lerobot_sdn.masking.phrases import parse_phrases
-from lerobot_sdn.masking.pipeline import MaskingPipeline, insert_masking_step
+from lerobot_sdn.masking.pipeline import MaskingPipeline, insert_masking_step, with_masking_step
 from lerobot_sdn.masking.simulator import AlohaFastSdnEnv, AlohaSdnEnv
 from lerobot_sdn.masking.step import STEP_NAME, MaskingDiagnostics, ObjectMaskingStep
 from lerobot_sdn.masking.visualize import save_masked_views
@@ -25,10 +24,9 @@ __all__ = [
     "MaskingPipeline",
     "ObjectMaskingStep",
     "insert_masking_step",
-    "install_masking_hooks",
     "mask_key",
     "notify_episode_start",
     "parse_phrases",
     "save_masked_views",
-    "uninstall_masking_hooks",
+    "with_masking_step",
 ]

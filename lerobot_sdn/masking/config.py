@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from lerobot_sdn.errors import SDNConfigError
+
 MaskSourceName = Literal["grounded_sam2", "simulator", "observation"]
 MaskType = Literal["box", "segmentation"]
 OnMissingObject = Literal["error", "smoothness_only"]
@@ -77,34 +79,34 @@ class MaskingConfig:
     writes nothing."""
 
     def __post_init__(self) -> None:
-        def fail(name: str, message: str) -> None:
-            raise ValueError(f"sdn.masking.{name}: {message}")
+        def fail(name: str, problem: str, fix: str) -> None:
+            raise SDNConfigError(f"sdn.masking.{name}", problem, fix)
 
-        if self.source not in SOURCES:
-            fail("source", f"{self.source!r} is not one of {SOURCES}")
-        if self.mask_type not in MASK_TYPES:
-            fail("mask_type", f"{self.mask_type!r} is not one of {MASK_TYPES}")
-        if self.on_missing_object not in ON_MISSING_OBJECT:
-            fail("on_missing_object", f"{self.on_missing_object!r} is not one of {ON_MISSING_OBJECT}")
+        for name, allowed in (("source", SOURCES), ("mask_type", MASK_TYPES), ("on_missing_object", ON_MISSING_OBJECT)):
+            value = getattr(self, name)
+            if value not in allowed:
+                fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.masking.{name} to one of them")
         if self.source == "grounded_sam2":
             for name in ("detector", "tracker"):
                 if not getattr(self, name).strip():
-                    fail(name, "needs a hub id or a local folder when source='grounded_sam2'")
+                    fail(name, "needs a hub id or a local folder when source='grounded_sam2'",
+                         f"name a checkpoint with --policy.sdn.masking.{name}, or choose "
+                         "--policy.sdn.masking.source=simulator|observation")
         if any(not isinstance(p, str) or not p.strip() for p in self.phrases):
-            fail("phrases", f"every phrase must be a non-empty string, got {self.phrases!r}")
+            fail("phrases", f"every phrase must be a non-empty string, got {self.phrases!r}",
+                 "drop the empty phrases")
         if any("." in p for p in self.phrases):
-            fail(
-                "phrases",
-                f"phrases may not contain '.', which separates phrases in the detector prompt: "
-                f"{self.phrases!r}",
-            )
+            fail("phrases", f"phrases may not contain '.', which separates phrases in the detector prompt: "
+                 f"{self.phrases!r}", "give each object as its own phrase")
         for name in ("box_threshold", "text_threshold"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
-                fail(name, f"must be in [0, 1], got {value}")
+                fail(name, f"must be in [0, 1], got {value}", f"set --policy.sdn.masking.{name} in [0, 1]")
         for name in ("redetect_every", "replan_every"):
             value = getattr(self, name)
             if value is not None and value < 1:
-                fail(name, f"must be a positive number of steps or None, got {value}")
+                fail(name, f"must be a positive number of steps or None, got {value}",
+                     f"set --policy.sdn.masking.{name} to 1 or more, or leave it out")
         if self.device is not None and not self.device.strip():
-            fail("device", "must be a torch device name such as 'cpu' or 'cuda', or None")
+            fail("device", "must be a torch device name such as 'cpu' or 'cuda', or None",
+                 "name a device or leave --policy.sdn.masking.device out")

@@ -1,45 +1,44 @@
 """Putting the masking step into a policy preprocessor at run time, never into a saved checkpoint.
 
 A saved ``policy_preprocessor.json`` that named ``sdn_object_masking`` could not be loaded by lerobot without
-this plugin, so the step lives only in memory: ``insert_masking_step`` returns a ``MaskingPipeline``, a
-``PolicyProcessorPipeline`` whose ``save_pretrained`` / ``push_to_hub`` write the pipeline as it was before
-the insertion.
+this plugin, so the step lives only in memory (see :mod:`lerobot_sdn.runtime_steps`): ``insert_masking_step``
+returns a ``MaskingPipeline``, whose ``save_pretrained`` / ``push_to_hub`` write the pipeline as it was before
+the insertion. ``with_masking_step`` is what an SDN policy config asks for when a CLI builds its preprocessor;
+``lerobot-train`` builds its own before the plugin loads, and masks are an inference input only.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
-import torch
 from lerobot.processor import AddBatchDimensionProcessorStep, DataProcessorPipeline
 
 from lerobot_sdn.masking.episodes import register_for_episodes
 from lerobot_sdn.masking.step import ObjectMaskingStep
+from lerobot_sdn.runtime_steps import RuntimeStepsPipeline, insert_runtime_step
 
 
-@dataclass
-class MaskingPipeline(DataProcessorPipeline):
-    """A policy preprocessor holding a run-time ``ObjectMaskingStep``; it serialises without that step."""
-
-    def persistent(self) -> DataProcessorPipeline:
-        """The same pipeline without the run-time masking step: what saving writes."""
-        return DataProcessorPipeline(
-            steps=[step for step in self.steps if not isinstance(step, ObjectMaskingStep)],
-            name=self.name,
-            to_transition=self.to_transition,
-            to_output=self.to_output,
-        )
-
-    def get_config(self) -> dict[str, Any]:
-        return self.persistent().get_config()
-
-    def state_dict(self) -> dict[str, dict[str, torch.Tensor]]:
-        return self.persistent().state_dict()
+class MaskingPipeline(RuntimeStepsPipeline):
+    """A policy preprocessor holding a run-time ``ObjectMaskingStep``."""
 
     @property
     def masking_step(self) -> ObjectMaskingStep:
         return next(step for step in self.steps if isinstance(step, ObjectMaskingStep))
+
+
+def policy_replan_every(policy_config: Any) -> int:
+    """Preprocessor calls per chunk: ``n_action_steps`` for ``select_action``, 1 when RTC asks for a chunk on
+    every call."""
+    rtc = getattr(policy_config, "rtc_config", None)
+    if rtc is not None and getattr(rtc, "enabled", False):
+        return 1
+    n_action_steps = getattr(policy_config, "n_action_steps", None)
+    if not isinstance(n_action_steps, int) or n_action_steps < 1:
+        raise ValueError(
+            f"{type(policy_config).__name__} has no positive n_action_steps; set "
+            "--policy.sdn.masking.replan_every"
+        )
+    return n_action_steps
 
 
 def insert_masking_step(
@@ -78,12 +77,15 @@ def insert_masking_step(
         device=masking.device or device,
     )
     register_for_episodes(step, sdn_config)
-    steps.insert(batch_steps[0] + 1, step)
-    return MaskingPipeline(
-        steps=steps,
-        name=preprocessor.name,
-        to_transition=preprocessor.to_transition,
-        to_output=preprocessor.to_output,
-        before_step_hooks=list(preprocessor.before_step_hooks),
-        after_step_hooks=list(preprocessor.after_step_hooks),
+    return insert_runtime_step(preprocessor, batch_steps[0] + 1, step, MaskingPipeline)
+
+
+def with_masking_step(preprocessor: DataProcessorPipeline, policy_config: Any) -> DataProcessorPipeline:
+    """``preprocessor`` with the masking step when the policy's SDN grounds with object masks that nobody
+    else provides (``--policy.sdn.masking.source=observation``: the caller does), else unchanged."""
+    sdn = policy_config.sdn
+    if not sdn.enable or sdn.corruption != "mask" or not sdn.uses_negatives or sdn.masking.source == "observation":
+        return preprocessor
+    return insert_masking_step(
+        preprocessor, sdn, replan_every=policy_replan_every(policy_config), device=str(policy_config.device or "cpu")
     )

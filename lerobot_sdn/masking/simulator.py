@@ -10,7 +10,6 @@ masking step with ``--policy.sdn.masking.source=simulator`` turns it into the fi
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -20,7 +19,8 @@ import gymnasium as gym
 import numpy as np
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
-from lerobot_sdn.envs.aloha_fast import AlohaFastEnv
+from lerobot_sdn.envs.configs import AlohaFastEnv
+from lerobot_sdn.envs.vector import make_env, vector_env
 from lerobot_sdn.masking.keys import ROBOT_LABEL, SEGMENTATION_FIELD
 
 ALOHA_TASK_OBJECTS: dict[str, tuple[str, ...]] = {
@@ -120,9 +120,8 @@ class AlohaSegmentation(gym.Wrapper):
 
 def make_segmented_aloha(package: str, gym_id: str, gym_kwargs: dict, disable_env_checker: bool) -> gym.Env:
     """One gym-aloha env with segmentation labels; ``package`` registers ``gym_id`` when imported. A
-    module-level function, so async vector envs can pickle it."""
-    importlib.import_module(package)
-    return AlohaSegmentation(gym.make(gym_id, disable_env_checker=disable_env_checker, **gym_kwargs))
+    module-level function, so async vector envs can pickle it (see :mod:`lerobot_sdn.envs.vector`)."""
+    return AlohaSegmentation(make_env(package, gym_id, gym_kwargs, disable_env_checker))
 
 
 class SegmentedAlohaEnvs:
@@ -139,18 +138,10 @@ class SegmentedAlohaEnvs:
     def create_envs(
         self, n_envs: int, use_async_envs: bool = False
     ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        from gymnasium.vector import AutoresetMode
-
         make_one = partial(
             make_segmented_aloha, self.package_name, self.gym_id, self.gym_kwargs, self.disable_env_checker
         )
-        if use_async_envs and n_envs > 1:
-            vector = gym.vector.AsyncVectorEnv(
-                [make_one] * n_envs, autoreset_mode=AutoresetMode.SAME_STEP, context="forkserver"
-            )
-        else:
-            vector = gym.vector.SyncVectorEnv([make_one] * n_envs, autoreset_mode=AutoresetMode.SAME_STEP)
-        return {self.type: {0: vector}}
+        return {self.type: {0: vector_env(make_one, n_envs, use_async_envs)}}
 
 
 @EnvConfig.register_subclass("aloha_sdn")

@@ -6,12 +6,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
 import torch
 from torch import Tensor
 
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.masking.detector import GroundingDinoDetector, PhraseDetector
 from lerobot_sdn.masking.geometry import masks_to_boxes, to_uint8_hwc
@@ -20,6 +23,23 @@ from lerobot_sdn.masking.keys import ROBOT_LABEL, camera_name, segmentation_key
 from lerobot_sdn.masking.objects import CameraObjects, LocatedObjects
 from lerobot_sdn.masking.phrases import parse_phrases
 from lerobot_sdn.masking.tracker import ObjectTracker, Sam2Tracker, Track
+
+
+@contextmanager
+def _loading(field: str, model: str, checkpoint: str) -> Iterator[None]:
+    """Turn a failure to load ``checkpoint`` (no such folder, no network, no weights) into one line that names
+    it and what else the user can run."""
+    try:
+        yield
+    except Exception as error:  # transformers and the hub raise many types; all mean "cannot load"
+        reason = (str(error).strip().splitlines() or [type(error).__name__])[0][:200]
+        raise SDNConfigError(
+            f"sdn.masking.{field}",
+            f"cannot load the {model} checkpoint {checkpoint!r} ({type(error).__name__}: {reason})",
+            f"download it or name a local folder with --policy.sdn.masking.{field}, take object masks from "
+            "elsewhere with --policy.sdn.masking.source=simulator|observation, or build the negative without "
+            "masks with --policy.sdn.corruption=text|state",
+        ) from error
 
 
 @dataclass
@@ -37,6 +57,10 @@ class MaskSource(Protocol):
     """Locates the task objects in the cameras of a batch, once per replanning step."""
 
     counters: SourceCounters
+
+    def prepare(self) -> None:
+        """Load what locating needs (models), raising :class:`SDNConfigError` if it cannot be loaded."""
+        ...
 
     def start_episode(self) -> None:
         """Forget everything about the previous episode."""
@@ -85,20 +109,25 @@ class GroundedSam2Source:
     @property
     def detector(self) -> PhraseDetector:
         if self._detector is None:
-            self._detector = GroundingDinoDetector(
-                self.config.detector,
-                self.device,
-                self.config.box_threshold,
-                self.config.text_threshold,
-                self.config.bf16_autocast,
-            )
+            with _loading("detector", "Grounding-DINO", self.config.detector):
+                self._detector = GroundingDinoDetector(
+                    self.config.detector,
+                    self.device,
+                    self.config.box_threshold,
+                    self.config.text_threshold,
+                    self.config.bf16_autocast,
+                )
         return self._detector
 
     @property
     def tracker(self) -> ObjectTracker:
         if self._tracker is None:
-            self._tracker = Sam2Tracker(self.config.tracker, self.device, self.config.bf16_autocast)
+            with _loading("tracker", "SAM2", self.config.tracker):
+                self._tracker = Sam2Tracker(self.config.tracker, self.device, self.config.bf16_autocast)
         return self._tracker
+
+    def prepare(self) -> None:
+        self.detector, self.tracker  # noqa: B018 - loads both
 
     def start_episode(self) -> None:
         self._streams.clear()
@@ -209,6 +238,9 @@ class SimulatorSource:
 
     def __init__(self) -> None:
         self.counters = SourceCounters()
+
+    def prepare(self) -> None:
+        return None
 
     def start_episode(self) -> None:
         return None

@@ -34,6 +34,7 @@ from lerobot_sdn.masking.keys import (
 )
 from lerobot_sdn.masking.sources import MaskSource, make_source
 from lerobot_sdn.masking.visualize import MaskRecorder
+from lerobot_sdn.runtime_steps import RuntimeStep
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +63,7 @@ class MaskingDiagnostics:
 
 @ProcessorStepRegistry.register(name=STEP_NAME)
 @dataclass(eq=False)
-class ObjectMaskingStep(ProcessorStep):
+class ObjectMaskingStep(RuntimeStep, ProcessorStep):
     """Writes ``observation.sdn_masks.<camera>`` (B, 1, H, W) float in {0, 1} for every
     ``observation.images.<camera>``, and ``observation.sdn_masks_missing`` (B,) bool.
 
@@ -112,7 +113,13 @@ class ObjectMaskingStep(ProcessorStep):
         }
 
     def reset(self) -> None:
-        """Start a new episode: forget tracks and masks, restart the replanning count."""
+        """Start a new episode: forget tracks and masks, restart the replanning count.
+
+        Before the first episode this loads the source's models, so a detector or tracker that cannot be
+        loaded stops the run before its first step (lerobot-eval resets the policy, lerobot-rollout the
+        preprocessor, before anything else).
+        """
+        self.source.prepare()
         if self._calls == 0:
             return
         self._calls = 0

@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import draccus
 import torch
@@ -21,8 +21,11 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
+from lerobot_sdn import integration
 from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.episodes import notify_episode_start
+from lerobot_sdn.masking.pipeline import with_masking_step
 from lerobot_sdn.persistence import save_sdn_config
 from lerobot_sdn.sdn import SDNStep, SelectedDiffusionNoise
 
@@ -39,48 +42,52 @@ class SDNConfigFields:
 
     def __post_init__(self) -> None:
         super().__post_init__()  # type: ignore[misc]
-        self.sdn.horizons(self.chunk_size, self.n_action_steps)  # type: ignore[attr-defined]
+        self.check_sdn()
+
+    def check_sdn(self) -> None:
+        """The checks of ``sdn`` that need this policy (chunk, executed steps, action size, type); run when the
+        config is built, again when ``sdn`` is replaced (``sdn_config.json``) and when the policy is built
+        (``--policy.type`` learns its action size from the dataset or env only then)."""
+        action = self.output_features.get(ACTION)  # type: ignore[attr-defined]
+        self.sdn.check_for_policy(self.chunk_size, self.n_action_steps,  # type: ignore[attr-defined]
+                                  None if action is None else action.shape[0])
         reason = self.unsupported_corruptions.get(self.sdn.corruption)
         if reason:
-            raise ValueError(f"sdn.corruption: {self.sdn.corruption!r} is not available for "
-                             f"{self.type}: {reason}")  # type: ignore[attr-defined]
+            raise SDNConfigError("sdn.corruption", f"{self.sdn.corruption!r} is not available for "
+                                 f"{self.type}: {reason}", "choose another --policy.sdn.corruption")  # type: ignore[attr-defined]
+
+    def add_runtime_steps(self, preprocessor: Any) -> Any:
+        """``preprocessor`` with the run-time steps these SDN settings need (see
+        :mod:`lerobot_sdn.runtime_steps`): the object-masking step; a policy type may add its own."""
+        return with_masking_step(preprocessor, self)
 
     def _save_pretrained(self, save_directory: Path) -> None:
         super()._save_pretrained(save_directory)  # type: ignore[misc]
         save_sdn_config(self.sdn, Path(save_directory))
 
 
-_DISPLACED: dict[type, str] = {}
-"""lerobot's own config classes whose registry slot the plugin took, with their type names."""
-
-
-def _install_displaced_names() -> None:
-    """Let instances of lerobot's displaced classes keep their type name (``.type``, JSON encoding).
+def keeping_displaced_names(get_choice_name: Callable) -> Callable:
+    """lerobot's ``PreTrainedConfig.get_choice_name`` that also names lerobot's own config classes whose slot
+    the plugin took (:func:`take_over_registry_slot`).
 
     lerobot itself builds some configs from its own classes (GR00T's base-model loading), and user code may
-    too; without this such an instance would have no registry name once the plugin took the slot.
+    too; without this such an instance would have no registry name (``.type``, JSON encoding).
     """
-    original = PreTrainedConfig.get_choice_name.__func__
-    if getattr(original, "_sdn_displaced", False):
-        return
 
-    def get_choice_name(cls: type, subcls: type) -> str:
-        return _DISPLACED[subcls] if subcls in _DISPLACED else original(cls, subcls)
+    def wrapper(cls: type, subcls: type) -> str:
+        return integration.displaced_type(subcls) or get_choice_name(cls, subcls)
 
-    get_choice_name._sdn_displaced = True  # type: ignore[attr-defined]
-    PreTrainedConfig.get_choice_name = classmethod(get_choice_name)
+    return wrapper
 
 
 def take_over_registry_slot(config_cls: type, policy_type: str) -> None:
     """Register ``config_cls`` under lerobot's own ``policy_type`` and keep ``sdn`` out of its JSON encoding.
 
-    ``register_subclass`` refuses a taken name, so the registry entry is replaced directly. The encoder drops
-    ``sdn`` wherever lerobot serialises the config (``config.json``, ``train_config.json``), which keeps both
-    loadable by vanilla lerobot.
+    ``register_subclass`` refuses a taken name, so the registry entry is replaced (see
+    :data:`lerobot_sdn.integration.REGISTRY_SLOTS`). The encoder drops ``sdn`` wherever lerobot serialises the
+    config (``config.json``, ``train_config.json``), which keeps both loadable by vanilla lerobot.
     """
-    _DISPLACED[PreTrainedConfig.get_choice_class(policy_type)] = policy_type
-    _install_displaced_names()
-    PreTrainedConfig._choice_registry[policy_type] = config_cls  # noqa: SLF001
+    integration.take_registry_slot(config_cls, policy_type)
 
     def encode_without_sdn(config: Any, declared_type: Any = None) -> dict[str, Any]:
         encoded = encode_dataclass(config, declared_type)
@@ -88,6 +95,15 @@ def take_over_registry_slot(config_cls: type, policy_type: str) -> None:
         return {CHOICE_TYPE_KEY: policy_type, **encoded}
 
     draccus.encode.register(config_cls, encode_without_sdn)
+
+
+class SDNStepListener(Protocol):
+    """Observes an SDN policy (``policy.sdn_step_listeners``): called with the result of every SDN step, in the
+    thread that ran it (RTC runs steps in a background thread). A listener that also has
+    ``after_select_action(policy, replanned, seconds)`` is told of every ``select_action`` call, SDN on or
+    off: whether it computed a new chunk, and its wall time."""
+
+    def __call__(self, step: SDNStep) -> None: ...
 
 
 class SDNPolicyMixin:
@@ -106,14 +122,14 @@ class SDNPolicyMixin:
         return sdn is not None and sdn.enable
 
     def __init__(self, config: Any, *args: Any, **kwargs: Any) -> None:
+        if isinstance(config, SDNConfigFields):
+            config.check_sdn()  # the features are final now
         super().__init__(config, *args, **kwargs)  # type: ignore[call-arg]
         self.sdn_runner = SelectedDiffusionNoise(self.candidate_sampler_class(self), config)
         self.last_sdn_step: SDNStep | None = None
-        self.sdn_step_listeners: list[Callable[[SDNStep], None]] = []
-        """Called with every step's result, in the thread that ran it (RTC runs steps in a background thread)."""
-        self.sdn_recorder: Any = None
-        """When set (lerobot-eval's metrics hook sets a ``ReplanRecorder``), every ``select_action`` is timed and
-        reported to its ``after_select_action(policy, replanned, seconds)``."""
+        self.sdn_step_listeners: list[SDNStepListener] = []
+        """Observers of this policy (see :class:`SDNStepListener`): lerobot-eval's metrics recorder, the
+        rollout step recorder, your own."""
 
     def reset(self) -> None:
         super().reset()  # type: ignore[misc]
@@ -126,14 +142,17 @@ class SDNPolicyMixin:
         return len(self._queues[ACTION])  # type: ignore[attr-defined]  (SmolVLA's queue)
 
     def select_action(self, batch: dict[str, Tensor], *args: Any, **kwargs: Any) -> Tensor:
-        if self.sdn_recorder is None:
+        timers = [listener for listener in self.sdn_step_listeners if hasattr(listener, "after_select_action")]
+        if not timers:
             return super().select_action(batch, *args, **kwargs)  # type: ignore[misc]
         replanning = self._queued_action_count() == 0
         start = time.perf_counter()
         action = super().select_action(batch, *args, **kwargs)  # type: ignore[misc]
         if action.is_cuda:  # the chunk is computed asynchronously: time it to the end
             torch.cuda.synchronize(action.device)
-        self.sdn_recorder.after_select_action(self, replanning, time.perf_counter() - start)
+        seconds = time.perf_counter() - start
+        for listener in timers:
+            listener.after_select_action(self, replanning, seconds)
         return action
 
     def sdn_step(self, batch: dict[str, Any], noise: Any = None, **rtc_kwargs: Any) -> SDNStep:

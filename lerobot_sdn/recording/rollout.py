@@ -23,6 +23,7 @@ from lerobot.utils.process import ProcessSignalHandler
 from lerobot.utils.utils import init_logging
 from lerobot.utils.visualization_utils import init_visualization, shutdown_visualization
 
+from lerobot_sdn.errors import reports_config_errors
 from lerobot_sdn.recording.recorder import record_sdn_steps
 
 logger = logging.getLogger("lerobot_sdn")
@@ -65,6 +66,7 @@ def rollout(cfg: RolloutConfig) -> None:
             shutdown_visualization(cfg.display_mode)
 
 
+@reports_config_errors
 def main() -> None:
     """Console entry point (import the plugins, as lerobot's CLIs do, then run)."""
     register_third_party_plugins()

@@ -28,10 +28,10 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.transport import services_pb2, services_pb2_grpc  # type: ignore[attr-defined]
 from lerobot.utils.import_utils import register_third_party_plugins
 
-from lerobot_sdn.persistence import load_sdn_config
+from lerobot_sdn.errors import SDNConfigError, reports_config_errors
+from lerobot_sdn.persistence import SDN_FLAG_PREFIX, load_sdn_config
 from lerobot_sdn.policies.common import SDNConfigFields
 
-SDN_FLAG_PREFIX = "--sdn."
 logger = logging.getLogger("lerobot_sdn")
 
 
@@ -68,7 +68,11 @@ class SDNPolicyServer(PolicyServer):
         # every observation the server receives yields a chunk, so object masks are refreshed on every call
         # (a --sdn.masking.replan_every given to the server still wins: later flags override earlier ones)
         flags = ["--sdn.masking.replan_every=1", *self.sdn_flags] if has_sdn else []
-        config = PreTrainedConfig.from_pretrained(specs.pretrained_name_or_path, cli_overrides=flags)
+        try:
+            config = PreTrainedConfig.from_pretrained(specs.pretrained_name_or_path, cli_overrides=flags)
+        except SDNConfigError as error:  # the checkpoint's sdn_config.json with these flags: this client's problem
+            self.logger.error(f"refusing {specs.pretrained_name_or_path} for {context.peer()}: {error.line()}")
+            context.abort(grpc.StatusCode.INVALID_ARGUMENT, error.line())
         policy_class = lerobot_policies.get_policy_class(specs.policy_type)
         policy = policy_class.from_pretrained(specs.pretrained_name_or_path, config=config)
         policy.to(specs.device)
@@ -90,19 +94,29 @@ class SDNPolicyServer(PolicyServer):
 
 
 def start_server(config: PolicyServerConfig, sdn_flags: Sequence[str] = ()) -> tuple[grpc.Server, SDNPolicyServer]:
-    """Bind ``config.host:config.port`` and start serving, as lerobot's ``serve`` does; returns at once."""
+    """Bind ``config.host:config.port`` and start serving, as lerobot's ``serve`` does; returns at once.
+
+    gRPC binds with ``SO_REUSEPORT`` by default, so a second server on a port in use would start and take a
+    share of the clients, with its own SDN settings; this one refuses the port instead.
+    """
     policy_server = SDNPolicyServer(config, sdn_flags)
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=4))
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=4), options=[("grpc.so_reuseport", 0)])
     services_pb2_grpc.add_AsyncInferenceServicer_to_server(policy_server, server)
-    if server.add_insecure_port(f"{config.host}:{config.port}") == 0:
-        raise OSError(f"cannot bind the policy server to {config.host}:{config.port}")
+    try:
+        bound = server.add_insecure_port(f"{config.host}:{config.port}")
+    except RuntimeError:  # newer gRPC raises where older returns 0
+        bound = 0
+    if bound == 0:
+        raise SDNConfigError("port", f"cannot bind the policy server to {config.host}:{config.port}: the port is "
+                             "in use (another policy server?) or not available", "stop the process that holds "
+                             "it, or choose another --port")
     server.start()
     logger.info("SDN policy server on %s:%s, SDN flags %s", config.host, config.port, list(sdn_flags))
     return server, policy_server
 
 
 def main(args: Sequence[str] | None = None) -> None:
-    """Console entry point: lerobot's server flags (``--host``, ``--port``, ``--fps``, ...) plus ``--sdn.*``."""
+    """Run the server: lerobot's server flags (``--host``, ``--port``, ``--fps``, ...) plus ``--sdn.*``."""
     server_args, sdn_flags = split_sdn_flags(sys.argv[1:] if args is None else args)
     load_sdn_config(None, sdn_flags)  # a bad --sdn.* flag fails now, naming the field, not when a client connects
     register_third_party_plugins()  # the other installed lerobot plugins, as lerobot's CLIs load them
@@ -110,5 +124,8 @@ def main(args: Sequence[str] | None = None) -> None:
     server.wait_for_termination()
 
 
+cli = reports_config_errors(main)
+"""Console entry point: :func:`main`, ending with one line on an invalid setting or an unavailable port."""
+
 if __name__ == "__main__":
-    main()
+    cli()

@@ -16,7 +16,8 @@ from lerobot.envs.factory import make_env, make_env_pre_post_processors
 from lerobot.policies.factory import make_policy
 from masking_helpers import sdn_with_masking
 
-from lerobot_sdn.masking import MaskingConfig, MaskingPipeline, install_masking_hooks, uninstall_masking_hooks
+from lerobot_sdn import integration
+from lerobot_sdn.masking import MaskingConfig, MaskingPipeline
 from lerobot_sdn.masking.simulator import AlohaFastSdnEnv
 
 pytest.importorskip("gym_aloha")
@@ -24,9 +25,8 @@ pytest.importorskip("gym_aloha")
 
 @pytest.fixture
 def hooks():
-    install_masking_hooks()
-    yield
-    uninstall_masking_hooks()
+    # the plugin's import installed it; a test before this one may have given lerobot its function back
+    integration.install(["lerobot.policies.factory:make_pre_post_processors"])
 
 
 def test_sdn_pi0_zero_fills_simulator_masks(tiny_checkpoints, hooks):

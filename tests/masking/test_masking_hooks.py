@@ -1,4 +1,4 @@
-"""install_masking_hooks reaches the CLIs' by-name imports of make_pre_post_processors."""
+"""The run-time steps patch reaches the CLIs' by-name imports of make_pre_post_processors."""
 
 import sys
 import types
@@ -12,14 +12,18 @@ from lerobot.policies.rtc.configuration_rtc import RTCConfig
 from masking_helpers import sdn_with_masking
 from masking_processors import save_checkpoint_processors
 
-from lerobot_sdn.masking import MaskingConfig, MaskingPipeline, install_masking_hooks, uninstall_masking_hooks
-from lerobot_sdn.masking.hooks import CALL_SITES, policy_replan_every
+from lerobot_sdn import integration
+from lerobot_sdn.masking import MaskingConfig, MaskingPipeline
+from lerobot_sdn.masking.pipeline import policy_replan_every
 from lerobot_sdn.policies import PI0Config
+
+PATCH = "lerobot.policies.factory:make_pre_post_processors"
+CALL_SITES = ("lerobot.policies.factory", *next(p for p in integration.PATCHES if p.target == PATCH).holders)
 
 # The plugin installs the hooks when it is imported (by this file's imports), so lerobot's function is the one
 # the installed wrapper wraps.
 _CURRENT = lerobot.policies.factory.make_pre_post_processors
-ORIGINAL = getattr(_CURRENT, "__sdn_masking_original__", _CURRENT)
+ORIGINAL = getattr(_CURRENT, "__sdn_original__", _CURRENT)
 SERVER = "lerobot.async_inference.policy_server"
 
 
@@ -29,21 +33,23 @@ def hooks(monkeypatch):
     server = types.ModuleType(SERVER)
     server.make_pre_post_processors = ORIGINAL
     monkeypatch.setitem(sys.modules, SERVER, server)
-    uninstall_masking_hooks()  # start from lerobot's own bindings
-    installed = install_masking_hooks()
+    integration.uninstall([PATCH])  # start from lerobot's own bindings
+    installed = integration.install([PATCH])
     yield installed
-    uninstall_masking_hooks()
+    integration.uninstall([PATCH])
     monkeypatch.undo()  # the real policy server module (if imported) back before re-binding
-    install_masking_hooks()  # as the plugin's import left them, for the tests that follow
+    integration.install([PATCH])  # as the plugin's import left them, for the tests that follow
 
 
 def test_rebinds_every_call_site_and_is_idempotent(hooks):
-    assert hooks == list(CALL_SITES)
+    assert hooks == [PATCH]
     wrapper = lerobot.scripts.lerobot_eval.make_pre_post_processors
     assert wrapper is not ORIGINAL
     for name in CALL_SITES:
         assert sys.modules[name].make_pre_post_processors is wrapper
-    assert install_masking_hooks() == list(CALL_SITES)
+    assert integration.install([PATCH]) == [PATCH]
+    for name in CALL_SITES:
+        assert sys.modules[name].make_pre_post_processors is wrapper
     assert lerobot.rollout.context.make_pre_post_processors is wrapper
     later = {}
     exec("from lerobot.policies import make_pre_post_processors", later)  # a module imported after the plugin
@@ -51,7 +57,7 @@ def test_rebinds_every_call_site_and_is_idempotent(hooks):
 
 
 def test_uninstall_restores_lerobot(hooks):
-    uninstall_masking_hooks()
+    integration.uninstall([PATCH])
     for name in CALL_SITES:
         assert sys.modules[name].make_pre_post_processors is ORIGINAL
 
@@ -59,7 +65,7 @@ def test_uninstall_restores_lerobot(hooks):
 def test_conflicting_rebinding_is_an_error(hooks, monkeypatch):
     monkeypatch.setattr(lerobot.rollout.context, "make_pre_post_processors", lambda *a, **k: None)
     with pytest.raises(RuntimeError, match="another plugin"):
-        install_masking_hooks()
+        integration.install([PATCH])
 
 
 def _policy_config(**sdn_kwargs):

@@ -13,12 +13,11 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from masking_helpers import ScriptedDetector, ScriptedTracker, sdn_with_masking
 from masking_processors import save_checkpoint_processors
 
+from lerobot_sdn import integration
 from lerobot_sdn.masking import (
     MASKS_MISSING_KEY,
     MaskingConfig,
-    install_masking_hooks,
     notify_episode_start,
-    uninstall_masking_hooks,
 )
 from lerobot_sdn.masking.sources import GroundedSam2Source
 from lerobot_sdn.policies import PI0Config
@@ -94,9 +93,8 @@ class ToyPolicy(PreTrainedPolicy):
 
 @pytest.fixture
 def hooks():
-    install_masking_hooks()
-    yield
-    uninstall_masking_hooks()
+    # the plugin's import installed it; a test before this one may have given lerobot its function back
+    integration.install(["lerobot.policies.factory:make_pre_post_processors"])
 
 
 def test_two_episodes_detect_again(tmp_path, hooks):

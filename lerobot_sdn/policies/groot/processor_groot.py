@@ -7,28 +7,33 @@ which sits right after the batch step): it puts the float cameras and a handle o
 VLM-encode steps into the batch (``GrootSDNInputs``), from which the GR00T adapter encodes real and negative
 observations.
 
-The step exists only in memory: it is never added to a training preprocessor (which lerobot-train saves into
-every checkpoint), and an inference preprocessor is not saved. Two entry points reach every CLI: lerobot's
-factory finds :func:`make_groot_pre_post_processors` here by its naming convention for new processors, and
-imports ``make_groot_pre_post_processors_from_pretrained`` from lerobot's module at call time for saved ones,
-which :func:`install_pretrained_processor_hook` wraps.
+The step exists only in memory (:mod:`lerobot_sdn.runtime_steps`): it is never added to a training
+preprocessor (which lerobot-train saves into every checkpoint), and the pipeline that holds it saves itself
+without it. :class:`~lerobot_sdn.policies.groot.configuration_groot.GrootConfig` asks for it wherever a CLI
+builds a preprocessor. lerobot's factory finds ``make_groot_pre_post_processors`` here by its naming
+convention for new processors; it is lerobot's own.
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Any
 
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
-from lerobot.policies.groot import processor_groot as lerobot_groot_processors
-from lerobot.policies.groot.processor_groot import GrootN17PackInputsStep, GrootN17VLMEncodeStep
-from lerobot.processor import PolicyProcessorPipeline, ProcessorStep, TransitionKey
+from lerobot.policies.groot.processor_groot import (
+    GrootN17PackInputsStep,
+    GrootN17VLMEncodeStep,
+    make_groot_pre_post_processors,
+)
+from lerobot.processor import DataProcessorPipeline, ProcessorStep, TransitionKey
 from lerobot.processor.converters import create_transition
 from lerobot.utils.constants import OBS_IMAGES
 from torch import Tensor
 
 from lerobot_sdn.adapters.groot import SDN_GROOT_INPUTS, GrootSDNInputs
+from lerobot_sdn.runtime_steps import RuntimeStep, insert_runtime_step
+
+__all__ = ["KeepCamerasStep", "make_groot_pre_post_processors", "with_sdn_inputs"]
 
 VLM_INPUTS = ("input_ids", "attention_mask", "pixel_values", "image_grid_thw", "mm_token_type_ids",
               "pixel_values_videos", "video_grid_thw")
@@ -54,7 +59,7 @@ class GrootObservationEncoder:
 
 
 @dataclass
-class KeepCamerasStep(ProcessorStep):
+class KeepCamerasStep(RuntimeStep, ProcessorStep):
     """Puts :class:`GrootSDNInputs` (the float cameras and the encoder) into the complementary data.
 
     Run-time only, hence unregistered: it holds live processor steps and is never saved.
@@ -86,7 +91,7 @@ def _only(steps: list[ProcessorStep], cls: type) -> ProcessorStep:
     return found[0]
 
 
-def with_sdn_inputs(preprocessor: PolicyProcessorPipeline, config: Any) -> PolicyProcessorPipeline:
+def with_sdn_inputs(preprocessor: DataProcessorPipeline, config: Any) -> DataProcessorPipeline:
     """``preprocessor`` with :class:`KeepCamerasStep` before lerobot's pack step when ``config`` enables SDN
     and the preprocessor is for inference (lerobot built it without dataset metadata)."""
     sdn = getattr(config, "sdn", None)
@@ -96,29 +101,4 @@ def with_sdn_inputs(preprocessor: PolicyProcessorPipeline, config: Any) -> Polic
     if pack.training:
         return preprocessor
     encoder = GrootObservationEncoder(pack, _only(preprocessor.steps, GrootN17VLMEncodeStep))
-    preprocessor.steps.insert(preprocessor.steps.index(pack), KeepCamerasStep(encoder))
-    return preprocessor
-
-
-def make_groot_pre_post_processors(config: Any, dataset_stats: Any = None, dataset_meta: Any = None):
-    """lerobot's ``make_groot_pre_post_processors`` (looked up at call time), with SDN's step when enabled."""
-    preprocessor, postprocessor = lerobot_groot_processors.make_groot_pre_post_processors(
-        config, dataset_stats=dataset_stats, dataset_meta=dataset_meta)
-    return with_sdn_inputs(preprocessor, config), postprocessor
-
-
-def install_pretrained_processor_hook() -> None:
-    """Wrap lerobot's ``make_groot_pre_post_processors_from_pretrained`` (idempotent); lerobot's factory
-    imports it from its module at every call, so the wrapper reaches eval, rollout and the policy server."""
-    original = lerobot_groot_processors.make_groot_pre_post_processors_from_pretrained
-    if hasattr(original, "__sdn_original__"):
-        return
-
-    @functools.wraps(original)
-    def make_groot_pre_post_processors_from_pretrained(config, pretrained_path, **kwargs):
-        preprocessor, postprocessor = original(config, pretrained_path, **kwargs)
-        return with_sdn_inputs(preprocessor, config), postprocessor
-
-    make_groot_pre_post_processors_from_pretrained.__sdn_original__ = original
-    lerobot_groot_processors.make_groot_pre_post_processors_from_pretrained = (
-        make_groot_pre_post_processors_from_pretrained)
+    return insert_runtime_step(preprocessor, preprocessor.steps.index(pack), KeepCamerasStep(encoder))

@@ -7,6 +7,7 @@ caller's loop rate, so run the loop at ``--fps=50`` for real-time behaviour. The
 
 from __future__ import annotations
 
+import atexit
 import queue
 import threading
 from collections.abc import Callable
@@ -43,12 +44,20 @@ class _GLThread:
     An EGL context is current on one thread only, and lerobot's callers differ: the async robot client renders
     in its control-loop thread and disconnects from the main one. The thread also holds the physics, so a robot
     dropped without ``disconnect`` (lerobot's ``Robot.__del__`` disconnects it) still frees it here.
+
+    The thread is a daemon, so it never keeps a process alive; and because a daemon thread stops running when
+    the interpreter finalises (where ``Robot.__del__`` would wait for it forever), a process that ends without
+    ``disconnect`` (a command failing after ``connect``) frees the physics at exit, while the thread still runs.
     """
 
     def __init__(self, physics: Any, name: str) -> None:
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._serve, args=(physics,), name=name, daemon=True)
         self._thread.start()
+        # dm_control registers its own exit handler, which frees the context from the main thread (an EGL
+        # error), when the context is made; made here first, it runs after this one, which frees it properly.
+        self.run(lambda physics: physics.contexts)
+        atexit.register(self.close)
 
     def _serve(self, physics: Any) -> None:
         while (call := self._calls.get()) is not None:
@@ -65,7 +74,10 @@ class _GLThread:
         return result.result()
 
     def close(self) -> None:
-        """Free the physics' contexts and end the thread."""
+        """Free the physics' contexts and end the thread (once)."""
+        atexit.unregister(self.close)
+        if not self._thread.is_alive():
+            return
         self.run(lambda physics: physics.free())
         self._calls.put(None)
         self._thread.join()

@@ -1,0 +1,92 @@
+"""``--env.type=aloha_fast``: the config and the gym ids, without importing the simulator.
+
+lerobot parses ``--env.*`` before it builds an env, and every command imports the plugin, so registering the
+type must not import MuJoCo, dm_control or gym-aloha. The gym ids name their entry point as a string
+(``lerobot_sdn.envs.aloha_fast:FastAlohaEnv``), which gymnasium imports when an env is made. The config's
+``package_name`` is this module: lerobot's sync envs and the plugin's async workers import it before
+``gym.make``, which registers the ids in every process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+from lerobot.envs.configs import AlohaEnv, EnvConfig
+
+GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
+"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and ``.../AlohaInsertion-v0``."""
+
+GYM_TASKS = {"AlohaTransferCube-v0": "transfer_cube", "AlohaInsertion-v0": "insertion"}
+"""gym-aloha gym id (without namespace) -> gym-aloha task name."""
+
+TASK_DESCRIPTIONS = {
+    "transfer_cube": "pick up the cube and hand it to the other arm",
+    "insertion": "insert the peg into the socket",
+}
+"""Default natural-language instruction per gym-aloha task (the env's ``task_description``)."""
+
+ENTRY_POINT = "lerobot_sdn.envs.aloha_fast:FastAlohaEnv"
+
+
+def register_gym_ids() -> None:
+    """Register ``GYM_NAMESPACE/<gym-aloha id>`` for both tasks (idempotent)."""
+    for gym_name, task in GYM_TASKS.items():
+        gym_id = f"{GYM_NAMESPACE}/{gym_name}"
+        if gym_id not in gym.registry:
+            gym.register(
+                id=gym_id,
+                entry_point=ENTRY_POINT,
+                max_episode_steps=300,  # as gym-aloha; lerobot passes its own episode_length
+                nondeterministic=True,
+                kwargs={"obs_type": "pixels", "task": task},
+            )
+
+
+register_gym_ids()
+
+
+@EnvConfig.register_subclass("aloha_fast")
+@dataclass
+class AlohaFastEnv(AlohaEnv):
+    """lerobot's ``aloha`` env config on the fast-rendering env; ``observation_height/width`` take effect.
+
+    Same tasks (``--env.task=AlohaTransferCube-v0|AlohaInsertion-v0``), features, fps and episode length as
+    ``--env.type=aloha``.
+    """
+
+    visualization_height: int = 480
+    """Height of ``env.render()`` frames (lerobot-eval's videos); gym-aloha's default."""
+
+    visualization_width: int = 640
+    """Width of ``env.render()`` frames (lerobot-eval's videos); gym-aloha's default."""
+
+    task_description: str | None = None
+    """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task."""
+
+    def __post_init__(self) -> None:
+        if self.task not in GYM_TASKS:
+            raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
+        for name in ("observation_height", "observation_width", "visualization_height", "visualization_width"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
+        super().__post_init__()
+
+    @property
+    def package_name(self) -> str:
+        return __name__
+
+    @property
+    def gym_id(self) -> str:
+        return f"{GYM_NAMESPACE}/{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict:
+        return {
+            **super().gym_kwargs,
+            "observation_height": self.observation_height,
+            "observation_width": self.observation_width,
+            "visualization_height": self.visualization_height,
+            "visualization_width": self.visualization_width,
+            "task_description": self.task_description,
+        }
