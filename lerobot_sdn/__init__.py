@@ -10,7 +10,7 @@ from lerobot_sdn import integration
 integration.check_lerobot_version()  # before any lerobot internal is touched
 
 import lerobot_sdn.envs  # noqa: E402, F401 - registers --env.type=aloha_fast
-import lerobot_sdn.masking  # noqa: E402, F401 - registers --env.type=aloha_sdn|aloha_fast_sdn, the masking step
+import lerobot_sdn.masking  # noqa: E402, F401 - registers --env.type=aloha_sdn|aloha_fast_sdn, its step
 import lerobot_sdn.robots  # noqa: E402, F401 - registers --robot.type=sim_aloha
 from lerobot_sdn.config import SDNConfig  # noqa: E402
 from lerobot_sdn.policies import PI0Config, PI05Config, SmolVLAConfig  # noqa: E402 - takes the registry slots

@@ -42,7 +42,7 @@ class SDNConfig:
     """Run SDN at every replanning step instead of the policy's single-noise sampler."""
 
     method: Literal["sdn", "cfg", "wng", "acg", "pcd", "best_of_n_random"] = "sdn"
-    """What runs at every replanning step when enabled: ``sdn``; the seed's baselines ``cfg``, ``wng``,
+    """What runs at every replanning step when enabled: ``sdn``; the paper's baselines ``cfg``, ``wng``,
     ``acg`` (a guided velocity field, one chunk per step, settings below) and ``pcd`` (per-element contrast of
     the real and negative candidates); or ``best_of_n_random`` (N candidates, one drawn uniformly: the cost of
     N without a criterion)."""
@@ -69,7 +69,7 @@ class SDNConfig:
     """M: candidates that stage 1 (grounding) passes on to stage 2 (smoothness)."""
 
     stages: Literal["full", "grounding", "smoothness"] = "full"
-    """``full`` = grounding then smoothness; ``grounding`` or ``smoothness`` alone for the seed's ablations."""
+    """``full`` = grounding then smoothness; ``grounding`` or ``smoothness`` alone (the paper's ablations)."""
 
     score: Literal["paper", "official"] = "paper"
     """``paper``: mean kNN distances and JerkRMS as written in the paper; ``official``: the released code's
@@ -91,7 +91,7 @@ class SDNConfig:
     (normalised) proprioceptive state."""
 
     mask_pad_px: int = 3
-    """Pixels by which object masks are grown before zero-filling (the seed pads its boxes by 3)."""
+    """Pixels by which object masks are grown before zero-filling (the paper pads its boxes by 3)."""
 
     masking: MaskingConfig = field(default_factory=MaskingConfig)
     """Where the object masks of ``corruption='mask'`` come from and how they are drawn
@@ -123,19 +123,23 @@ class SDNConfig:
             fail("num_samples", f"method='pcd' estimates densities over candidates: needs at least 2, got "
                  f"{self.num_samples}", "raise --policy.sdn.num_samples")
         if self.num_samples < 1:
-            fail("num_samples", f"must be at least 1, got {self.num_samples}", "raise --policy.sdn.num_samples")
+            fail("num_samples", f"must be at least 1, got {self.num_samples}",
+                 "raise --policy.sdn.num_samples")
         if self.uses_grounding:
             if self.num_samples < 2:
                 fail("num_samples", f"stages={self.stages!r} compares candidates: needs at least 2, got "
-                     f"{self.num_samples}", "raise --policy.sdn.num_samples or set --policy.sdn.stages=smoothness")
+                     f"{self.num_samples}",
+                     "raise --policy.sdn.num_samples or set --policy.sdn.stages=smoothness")
             if not 0 < self.knn_k < self.num_samples:
-                fail("knn_k", f"must be in [1, num_samples - 1] = [1, {self.num_samples - 1}], got {self.knn_k}",
+                fail("knn_k",
+                     f"must be in [1, num_samples - 1] = [1, {self.num_samples - 1}], got {self.knn_k}",
                      "lower --policy.sdn.knn_k or raise --policy.sdn.num_samples")
         if self.uses_grounding and self.uses_smoothness and not 0 < self.top_m <= self.num_samples:
             fail("top_m", f"must be in [1, num_samples] = [1, {self.num_samples}], got {self.top_m}",
                  "lower --policy.sdn.top_m or raise --policy.sdn.num_samples")
         if self.mask_pad_px < 0:
-            fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}", "set --policy.sdn.mask_pad_px=0 or more")
+            fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}",
+                 "set --policy.sdn.mask_pad_px=0 or more")
         if self.energy_weight < 0:
             fail("energy_weight", f"must be >= 0, got {self.energy_weight}",
                  "set --policy.sdn.energy_weight=0 or more")
@@ -152,15 +156,16 @@ class SDNConfig:
         lerobot reads them from the dataset or env); the policy checks again when it is built.
         """
         if self.method != "sdn" and not self.enable:
-            raise SDNConfigError("sdn.method", f"{self.method!r} is set but sdn.enable is false, so lerobot's own "
-                                 "sampler would run instead", "add --policy.sdn.enable=true")
+            raise SDNConfigError("sdn.method", f"{self.method!r} is set but sdn.enable is false, so "
+                                 "lerobot's own sampler would run instead", "add --policy.sdn.enable=true")
         self.horizons(chunk_size, n_action_steps)
         if action_dim is not None:
-            for name, dims in (("ignore_action_dims", self.ignore_action_dims), ("pcd.base_dims", self.pcd.base_dims)):
-                check_dims(f"sdn.{name}", dims, action_dim)
-            if self.uses_smoothness and len({d % action_dim for d in self.ignore_action_dims}) == action_dim:
-                raise SDNConfigError("sdn.ignore_action_dims", f"{self.ignore_action_dims} leaves none of the "
-                                     f"{action_dim} action dims to score", "ignore fewer dimensions")
+            check_dims("sdn.ignore_action_dims", self.ignore_action_dims, action_dim)
+            check_dims("sdn.pcd.base_dims", self.pcd.base_dims, action_dim)
+            ignored = {d % action_dim for d in self.ignore_action_dims}
+            if self.uses_smoothness and len(ignored) == action_dim:
+                raise SDNConfigError("sdn.ignore_action_dims", f"{self.ignore_action_dims} leaves none of "
+                                     f"the {action_dim} action dims to score", "ignore fewer dimensions")
 
     @property
     def uses_grounding(self) -> bool:
@@ -193,11 +198,12 @@ class SDNConfig:
         if self.uses_smoothness:
             minimum = 4 if self.score == "paper" else 3
             if smoothness < minimum:
-                raise SDNConfigError("sdn.smoothness_horizon", f"the {self.score} smoothness score needs at least "
-                                     f"{minimum} steps, got {smoothness}",
+                raise SDNConfigError("sdn.smoothness_horizon", f"the {self.score} smoothness score needs at "
+                                     f"least {minimum} steps, got {smoothness}",
                                      f"set --policy.sdn.smoothness_horizon to {minimum} or more")
             if smoothness <= n_action_steps < chunk_size:
                 raise SDNConfigError("sdn.smoothness_horizon", f"{smoothness} must extend past the "
                                      f"{n_action_steps} executed steps (up to chunk_size {chunk_size})",
-                                     f"set --policy.sdn.smoothness_horizon in [{n_action_steps + 1}, {chunk_size}]")
+                                     "set --policy.sdn.smoothness_horizon in "
+                                     f"[{n_action_steps + 1}, {chunk_size}]")
         return grounding, smoothness

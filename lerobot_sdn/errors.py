@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import functools
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
+
+from draccus.utils import DecodingError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -49,14 +51,28 @@ class SDNConfigError(ValueError):
         return SDNConfigError(self.field, self.problem, self.fix, source)
 
 
-def find_config_error(error: BaseException | None) -> SDNConfigError | None:
-    """The :class:`SDNConfigError` in ``error``'s chain of causes and contexts, if there is one."""
+SETTINGS_HELP = "see the settings table in the README (--policy.sdn.*)"
+
+
+def _chain(error: BaseException | None) -> Iterator[BaseException]:
     seen: set[int] = set()
     while error is not None and id(error) not in seen:
-        if isinstance(error, SDNConfigError):
-            return error
+        yield error
         seen.add(id(error))
         error = error.__cause__ or error.__context__
+
+
+def find_config_error(error: BaseException | None) -> SDNConfigError | None:
+    """The SDN setting error in ``error``'s chain of causes and contexts: an :class:`SDNConfigError`, or
+    draccus's error about a value it could not decode under an ``sdn`` field (a wrong type), if there is one."""
+    links = list(_chain(error))
+    found = next((link for link in links if isinstance(link, SDNConfigError)), None)
+    if found is not None:
+        return found
+    for link in links:
+        if isinstance(link, DecodingError) and "sdn" in link.key_path:
+            path = list(link.key_path)
+            return SDNConfigError(".".join(path[path.index("sdn"):]), link.message, SETTINGS_HELP)
     return None
 
 

@@ -28,15 +28,17 @@ def check_observation(batch: dict[str, Any]) -> None:
     bad = {key: rows for key, rows in bad.items() if rows}
     if bad:
         where = "; ".join(f"{key} in environments {rows}" for key, rows in bad.items())
-        raise NonFiniteError(f"SDN: the observation holds NaN or inf ({where}), so every candidate would too; "
-                             "fix the observation source (robot, env or preprocessor) before running the policy")
+        raise NonFiniteError(f"SDN: the observation holds NaN or inf ({where}), so every candidate would "
+                             "too; fix the observation source (robot, env or preprocessor) before running "
+                             "the policy")
 
 
 def check_candidates(name: str, candidates: Tensor) -> None:
     """Raise :class:`NonFiniteError` if the ``(B, N, L, D)`` ``candidates`` hold NaN or inf."""
     bad = (~candidates.isfinite()).flatten(2).any(dim=2)  # (B, N)
     if bad.any():
-        where = {env: bad[env].nonzero().flatten().tolist() for env in bad.any(dim=1).nonzero().flatten().tolist()}
+        envs = bad.any(dim=1).nonzero().flatten().tolist()
+        where = {env: bad[env].nonzero().flatten().tolist() for env in envs}
         raise NonFiniteError(f"SDN: candidates sampled from the {name} observation hold NaN or inf "
-                             f"(environment: candidates {where}) although the observation is finite; the policy's "
-                             "sampler diverged (check its weights and dtype), nothing can be ranked")
+                             f"(environment: candidates {where}) although the observation is finite; the "
+                             "policy's sampler diverged (check its weights and dtype), nothing can be ranked")

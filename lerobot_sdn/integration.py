@@ -85,8 +85,10 @@ PATCHES: tuple[Patch, ...] = (
                    "lerobot.async_inference.policy_server")),
     Patch("lerobot.envs.configs:EnvConfig.create_envs", "lerobot_sdn.envs.vector:importing_env_package",
           "lerobot's async vector env workers (forkserver) never import the env's package, so "
-          "--env.type=aloha fails with 'Namespace gym_aloha not found'; the plugin's workers import it first"),
-    Patch("lerobot.scripts.lerobot_eval:rollout", "lerobot_sdn.evaluation.lerobot_eval_hook:recording_rollouts",
+          "--env.type=aloha fails with 'Namespace gym_aloha not found'; the plugin's workers import it "
+          "first"),
+    Patch("lerobot.scripts.lerobot_eval:rollout",
+          "lerobot_sdn.evaluation.lerobot_eval_hook:recording_rollouts",
           "lerobot-eval returns only what it measures: the executed actions of each rollout give JerkRMS and "
           "ATV", only_if_loaded=True),
     Patch("lerobot.scripts.lerobot_eval:eval_policy_all",
@@ -105,8 +107,9 @@ REGISTRY_SLOTS = Patch(
     "lerobot.configs.policies:PreTrainedConfig._choice_registry[<type>]",
     "lerobot_sdn.policies.common:take_over_registry_slot",
     "--policy.type=<type> and --policy.path checkpoints of that type resolve to the plugin's config class "
-    "(register_subclass refuses a taken name); taken by each lerobot_sdn/policies/<type>/configuration_<type>.py,"
-    " whose class also gets a draccus encoder that keeps sdn out of config.json and train_config.json",
+    "(register_subclass refuses a taken name); taken by each "
+    "lerobot_sdn/policies/<type>/configuration_<type>.py, whose class also gets a draccus encoder that keeps "
+    "sdn out of config.json and train_config.json",
 )
 """The registry entries the policy glue takes when it is imported (:func:`take_registry_slot`)."""
 
@@ -119,18 +122,19 @@ def lerobot_version() -> str:
 
 
 def check_lerobot_version(patches: Iterable[Patch] = (*PATCHES, REGISTRY_SLOTS)) -> None:
-    """Raise :class:`IntegrationError` unless the installed lerobot is one the patches were checked against."""
+    """Raise :class:`IntegrationError` unless the installed lerobot is one the patches were checked with."""
     installed = lerobot_version()
     for patch in patches:
         if installed not in SpecifierSet(patch.lerobot):
             raise IntegrationError(
-                f"lerobot_sdn replaces {patch.target}, checked with lerobot {patch.lerobot}; this environment has "
-                f"lerobot {installed}: install a supported lerobot (pip install 'lerobot{SUPPORTED_LEROBOT}')"
+                f"lerobot_sdn replaces {patch.target}, checked with lerobot {patch.lerobot}; this "
+                f"environment has lerobot {installed}: install a supported lerobot (pip install "
+                f"'lerobot{SUPPORTED_LEROBOT}')"
             )
 
 
 def _holder_modules(name: str) -> list[ModuleType]:
-    """The imported modules called ``name``: the module, and ``__main__`` when it runs as ``python -m name``."""
+    """The imported modules called ``name``: the module, and ``__main__`` when run as ``python -m name``."""
     modules = [sys.modules[name]] if name in sys.modules else []
     main = sys.modules.get("__main__")
     if getattr(getattr(main, "__spec__", None), "name", None) == name:
@@ -168,8 +172,8 @@ def _restore(owner: Any, name: str, original: Any) -> None:
 def _current(owner: Any, name: str, patch: Patch) -> Any:
     raw = _raw(owner, name)
     if raw is None:
-        raise IntegrationError(f"lerobot {lerobot_version()} has no {patch.target}, which lerobot_sdn replaces "
-                               f"(checked with lerobot {patch.lerobot})")
+        raise IntegrationError(f"lerobot {lerobot_version()} has no {patch.target}, which lerobot_sdn "
+                               f"replaces (checked with lerobot {patch.lerobot})")
     return raw
 
 
@@ -207,8 +211,9 @@ def _install(patch: Patch, module: ModuleType) -> None:
 
 
 def install(only: Iterable[str] | None = None, *, import_targets: bool = False) -> list[str]:
-    """Apply the patches (those whose target is in ``only``, or all) and retake the registry slots; idempotent.
-    ``import_targets`` imports the modules of ``only_if_loaded`` patches first. Returns the patched targets."""
+    """Apply the patches (those whose target is in ``only``, or all) and retake the registry slots;
+    idempotent. ``import_targets`` imports the modules of ``only_if_loaded`` patches first. Returns the
+    patched targets."""
     check_lerobot_version()
     chosen = [p for p in PATCHES if only is None or p.target in set(only)]
     installed = []
@@ -270,9 +275,11 @@ def markdown_table() -> str:
     """The table of patches as the README's architecture section shows it."""
     rows = ["| lerobot target | wrapper | why | lerobot |", "|---|---|---|---|"]
     for patch in (*PATCHES, REGISTRY_SLOTS):
-        holders = f" (and where {', '.join(f'`{h}`' for h in patch.holders)} hold it)" if patch.holders else ""
+        holders = ", ".join(f"`{holder}`" for holder in patch.holders)
+        where = f" (and where {holders} hold it)" if holders else ""
         loaded = " (only where the command's module is loaded)" if patch.only_if_loaded else ""
-        rows.append(f"| `{patch.target}`{holders}{loaded} | `{patch.wrapper}` | {patch.why} | `{patch.lerobot}` |")
+        rows.append(f"| `{patch.target}`{where}{loaded} | `{patch.wrapper}` | {patch.why} | "
+                    f"`{patch.lerobot}` |")
     return "\n".join(rows)
 
 

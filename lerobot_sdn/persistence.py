@@ -8,6 +8,7 @@ defaults < ``sdn_config.json`` < ``--policy.sdn.*`` flags.
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 from collections.abc import Callable
@@ -21,7 +22,7 @@ from huggingface_hub.errors import EntryNotFoundError, LocalEntryNotFoundError
 
 from lerobot_sdn import integration
 from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.errors import SDNConfigError, find_config_error
+from lerobot_sdn.errors import SETTINGS_HELP, SDNConfigError, find_config_error
 
 SDN_CONFIG_NAME = "sdn_config.json"
 SDN_FLAG_PREFIX = "--sdn."
@@ -52,8 +53,8 @@ def find_sdn_config(pretrained_name_or_path: str | Path, **hub_kwargs: Any) -> P
 
 
 def load_sdn_config(path: Path | None, cli_overrides: list[str]) -> SDNConfig:
-    """SDN settings from the sidecar at ``path`` (or defaults), with ``--sdn.*`` overrides applied on top: the one
-    parse of a checkpoint's SDN settings. Every problem, in the file or the flags, is an
+    """SDN settings from the sidecar at ``path`` (or defaults), with ``--sdn.*`` overrides applied on top: the
+    one parse of a checkpoint's SDN settings. Every problem, in the file or the flags, is an
     :class:`SDNConfigError` that names the setting (and the file)."""
     flags = [arg for arg in cli_overrides if arg.startswith(SDN_FLAG_PREFIX)]
     args = [arg.replace(SDN_FLAG_PREFIX, "--", 1) for arg in flags]
@@ -65,7 +66,10 @@ def load_sdn_config(path: Path | None, cli_overrides: list[str]) -> SDNConfig:
             return draccus.parse(SDNConfig, args=args, exit_on_error=False)
         with draccus.config_type("json"):
             return draccus.parse(SDNConfig, str(path), args=args, exit_on_error=False)
-    except (DraccusException, AttributeError, TypeError) as error:  # draccus fails on mistyped JSON with the latter
+    except argparse.ArgumentError as error:  # a flag's value that is not one of the field's choices
+        field = f"sdn.{(error.argument_name or '').lstrip('-')}"
+        raise SDNConfigError(field, error.message, "choose one of them", source) from None
+    except (DraccusException, AttributeError, TypeError) as error:  # the latter two: mistyped nested JSON
         raise _setting_error(error, flags, source) from None
 
 
@@ -87,20 +91,20 @@ def _check_settings_file(path: Path) -> None:
 
 
 def _setting_error(error: Exception, flags: list[str], source: str | None) -> SDNConfigError:
-    """draccus's error about an unknown setting, a wrong type or a bad value, as an :class:`SDNConfigError`."""
+    """draccus's error about an unknown setting, a wrong type or a bad value, as an SDNConfigError."""
     config_error = find_config_error(error)
     if config_error is not None:  # a check in a config's __post_init__, wrapped by draccus
         return config_error if source is None else config_error.read_from(source)
     if isinstance(error, DecodingError):
         field = ".".join(("sdn", *error.key_path))
-        return SDNConfigError(field, error.message, "see the settings table in the README (--policy.sdn.*)", source)
+        return SDNConfigError(field, error.message, SETTINGS_HELP, source)
     # argparse's "unrecognized arguments: --<name>=...", spelled back as the user wrote it
     if isinstance(error, DraccusException):
-        unknown = [flag for flag in flags if flag.replace(SDN_FLAG_PREFIX, "--", 1).split("=")[0] in str(error)]
-        return SDNConfigError("sdn", f"{unknown or str(error)} names no SDN setting",
-                              "see the settings table in the README (--policy.sdn.*)", source)
+        unknown = [flag for flag in flags
+                   if flag.replace(SDN_FLAG_PREFIX, "--", 1).split("=")[0] in str(error)]
+        return SDNConfigError("sdn", f"{unknown or str(error)} names no SDN setting", SETTINGS_HELP, source)
     return SDNConfigError("sdn", f"has a value of the wrong shape ({type(error).__name__}: {error})",
-                          "compare it with the settings table in the README (--policy.sdn.*)", source)
+                          SETTINGS_HELP, source)
 
 
 def _hub_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -125,7 +129,8 @@ def with_sidecar(from_pretrained: Callable) -> Callable:
         config = from_pretrained(cls, pretrained_name_or_path, cli_overrides=others, **kwargs)
         if not isinstance(getattr(config, "sdn", None), SDNConfig):
             if sdn_flags:
-                raise SDNConfigError("sdn", f"policy type {config.type!r} has no SDN settings (given {sdn_flags})",
+                raise SDNConfigError("sdn",
+                                     f"policy type {config.type!r} has no SDN settings (given {sdn_flags})",
                                      f"SDN runs with {', '.join(integration.sdn_policy_types())}; drop the "
                                      "--policy.sdn.* flags")
             return config

@@ -1,7 +1,7 @@
 """Preprocessor steps that SDN adds when a policy is run, and never saves.
 
-A checkpoint's ``policy_preprocessor.json`` that named a plugin step could not be loaded by lerobot without the
-plugin, and some steps hold live objects (models, lerobot's own steps) that have no JSON form. So these steps
+A checkpoint's ``policy_preprocessor.json`` that named a plugin step could not be loaded by lerobot without
+the plugin, and some steps hold live objects (models, lerobot's own steps) that have no JSON form. So they
 exist only in memory: the policy config says which ones it needs (``add_runtime_steps``, see
 :class:`~lerobot_sdn.policies.common.SDNConfigFields`), :func:`with_runtime_steps` asks it wherever a CLI
 builds a policy preprocessor (it wraps lerobot's ``make_pre_post_processors``, see
@@ -68,8 +68,8 @@ def insert_runtime_step(
 
 
 def with_runtime_steps(make_pre_post_processors: Callable) -> Callable:
-    """lerobot's ``make_pre_post_processors`` whose preprocessor gets the run-time steps its policy config asks
-    for (configs of lerobot's own classes ask for none)."""
+    """lerobot's ``make_pre_post_processors`` whose preprocessor gets the run-time steps its policy config
+    asks for (configs of lerobot's own classes ask for none)."""
 
     @functools.wraps(make_pre_post_processors)
     def wrapper(policy_cfg: Any, *args: Any, **kwargs: Any) -> tuple[Any, Any]:

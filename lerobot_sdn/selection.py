@@ -93,6 +93,9 @@ def _keep_dims(chunks: Tensor, ignore_dims: Sequence[int]) -> Tensor:
     if not ignore_dims:
         return chunks
     dim = chunks.shape[-1]
+    if any(not -dim <= d < dim for d in ignore_dims):
+        raise ValueError(f"ignore_action_dims={list(ignore_dims)} names dimensions outside the {dim} action "
+                         f"dims (indices in [{-dim}, {dim - 1}])")
     ignored = {d % dim for d in ignore_dims}
     keep = [d for d in range(dim) if d not in ignored]
     if not keep:

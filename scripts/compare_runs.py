@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Compare lerobot-eval runs (one per method): a markdown table in the seed's layout and PNG plots.
+"""Compare lerobot-eval runs (one per method): a markdown table in the paper's layout and PNG plots.
 
 Each RUN is a lerobot-eval ``--output_dir`` written with lerobot_sdn installed, optionally named as
 ``LABEL=DIR`` (default label: the run's method, e.g. ``base``, ``cfg``, ``sdn N=12``). Writes into ``--out``:

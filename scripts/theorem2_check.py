@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Synthetic check of the seed's Theorem 2: SDN's chance of executing the failure mode falls as N grows.
+"""Synthetic check of the paper's Theorem 2: SDN's chance of executing the failure mode falls as N grows.
 
 A known mixture policy stands in for the VLA. Each candidate's noise ``(u, eps)`` decides its mode and its
 shape: with probability ``p_fail`` (``u < p_fail``) the real-observation chunk follows the failure mode, a

@@ -171,8 +171,10 @@ def test_lerobot_eval_hook_measures_the_executed_actions(tiny_checkpoints, tmp_p
 
     from lerobot_sdn import integration
 
-    integration.install(["lerobot.scripts.lerobot_eval:rollout", "lerobot.scripts.lerobot_eval:eval_policy_all"],
-                        import_targets=True)
+    integration.install(
+        ["lerobot.scripts.lerobot_eval:rollout", "lerobot.scripts.lerobot_eval:eval_policy_all"],
+        import_targets=True,
+    )
     captured = []
     hooked_rollout = lerobot_eval.rollout
 

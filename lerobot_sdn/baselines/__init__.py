@@ -1,4 +1,4 @@
-"""The seed's training-free baselines, selectable with ``--policy.sdn.method``.
+"""The paper's training-free baselines, selectable with ``--policy.sdn.method``.
 
 ``guidance`` (CFG, WNG, ACG) changes the velocity field of the sampler; ``pcd`` composes one chunk from
 real and negative candidates. Nothing is imported here, so that ``lerobot_sdn.config`` can import the

@@ -1,6 +1,6 @@
 """Settings of the baselines (``--policy.sdn.cfg.*``, ``.wng.*``, ``.acg.*``, ``.pcd.*``).
 
-Defaults are the values the seed's peers released: ACG's GR00T config (``guidance.scale=3.0``, i.e. weight
+Defaults are the values the paper's peers released: ACG's GR00T config (``guidance.scale=3.0``, i.e. weight
 ``scale - 1 = 2.0`` in ``v + w (v - v_perturbed)``, ``skip_blocks=[7, 9, 11]``, ``noise_std=1.0``), shared by
 its CFG and white-noise baselines, and PCD-real (``ALPHA=0.2, BANDWIDTH_FACTOR=1.0, KEEP_THRESHOLD=0.5``).
 """
@@ -27,7 +27,8 @@ class GuidanceConfig:
     def check(self, name: str) -> None:
         """Raise :class:`~lerobot_sdn.errors.SDNConfigError` naming ``<name>.<field>`` for a bad value."""
         if not self.weight >= 0:
-            _fail(f"{name}.weight", f"must be >= 0, got {self.weight}", f"set --policy.{name}.weight=0 or more")
+            _fail(f"{name}.weight", f"must be >= 0, got {self.weight}",
+                  f"set --policy.{name}.weight=0 or more")
 
 
 @dataclass
@@ -57,7 +58,8 @@ class WhiteNoiseGuidanceConfig(LayerGuidanceConfig):
     def check(self, name: str) -> None:
         super().check(name)
         if not self.noise_std > 0:
-            _fail(f"{name}.noise_std", f"must be > 0, got {self.noise_std}", f"set --policy.{name}.noise_std above 0")
+            _fail(f"{name}.noise_std", f"must be > 0, got {self.noise_std}",
+                  f"set --policy.{name}.noise_std above 0")
 
 
 @dataclass
@@ -66,7 +68,7 @@ class PCDConfig:
     ``p * (p / p_contrast) ** alpha`` under kernel density estimates of the real and negative candidates."""
 
     alpha: float = 0.2
-    """Contrast exponent; 0 returns the per-element mode of the real candidates (the seed used 0.1-0.2)."""
+    """Contrast exponent; 0 returns the per-element mode of the real candidates (the paper used 0.1-0.2)."""
 
     bandwidth_factor: float = 1.0
     """Multiplier of Scott's rule bandwidth ``1.06 * std * N^(-1/5)``."""
@@ -76,7 +78,7 @@ class PCDConfig:
     picked, so the contrast cannot choose a value the policy itself finds unlikely."""
 
     base_dims: list[int] = field(default_factory=lambda: [-1])
-    """Action dimensions taken from the uncontrasted mode instead (the seed's grippers: the last of 7
+    """Action dimensions taken from the uncontrasted mode instead (the paper's grippers: the last of 7
     end-effector dims; ``[6, 13]`` for ALOHA); negative indices count from the end."""
 
     def check(self, name: str) -> None:

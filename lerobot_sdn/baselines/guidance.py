@@ -1,4 +1,4 @@
-"""Guided samplers: the seed's CFG, WNG and ACG baselines as a change of the velocity field.
+"""Guided samplers: the paper's CFG, WNG and ACG baselines as a change of the velocity field.
 
 Each one evaluates the policy's velocity twice per Euler step, once as is (``v``) and once on a perturbed
 branch (``v_p``), and integrates ``v + w (v - v_p)``:

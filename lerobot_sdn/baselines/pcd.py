@@ -1,4 +1,4 @@
-"""Policy contrastive decoding (PCD), the seed's selecting baseline, as pure tensor functions.
+"""Policy contrastive decoding (PCD), the paper's selecting baseline, as pure tensor functions.
 
 Every element ``(t, d)`` of the chunk is decoded on its own. Over the ``N`` real candidates ``x_1..x_N`` of
 that element (set G) and the ``N`` negative ones ``y_1..y_N`` (set B, same noises), Gaussian kernel density

@@ -15,7 +15,8 @@ import gymnasium as gym
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
 GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
-"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and ``.../AlohaInsertion-v0``."""
+"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and
+``.../AlohaInsertion-v0``."""
 
 GYM_TASKS = {"AlohaTransferCube-v0": "transfer_cube", "AlohaInsertion-v0": "insertion"}
 """gym-aloha gym id (without namespace) -> gym-aloha task name."""
@@ -67,7 +68,8 @@ class AlohaFastEnv(AlohaEnv):
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:
             raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
-        for name in ("observation_height", "observation_width", "visualization_height", "visualization_width"):
+        sizes = ("observation_height", "observation_width", "visualization_height", "visualization_width")
+        for name in sizes:
             if getattr(self, name) <= 0:
                 raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
         super().__post_init__()

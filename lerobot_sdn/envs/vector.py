@@ -39,11 +39,12 @@ def importing_env_package(create_envs: Callable) -> Callable:
     """lerobot's ``EnvConfig.create_envs`` whose async workers import the env's package (see the module)."""
 
     @functools.wraps(create_envs)
-    def wrapper(self: Any, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+    def wrapper(self: Any, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, Any]]:
         if not (use_async_envs and n_envs > 1):
             return create_envs(self, n_envs, use_async_envs)
-        importlib.import_module(self.package_name)  # a missing package fails here, as lerobot's own check does
-        make_one = partial(make_env, self.package_name, self.gym_id, self.gym_kwargs, self.disable_env_checker)
+        importlib.import_module(self.package_name)  # a missing package fails here, as in lerobot's own check
+        make_one = partial(make_env, self.package_name, self.gym_id, self.gym_kwargs,
+                           self.disable_env_checker)
         return {self.type: {0: vector_env(make_one, n_envs, use_async_envs)}}
 
     return wrapper

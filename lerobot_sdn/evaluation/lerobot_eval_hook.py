@@ -2,8 +2,9 @@
 
 lerobot-eval only calls ``policy.select_action`` and writes ``eval_info.json`` itself, from what
 ``eval_policy_all`` returns. Two names of ``lerobot.scripts.lerobot_eval`` are wrapped (see
-:mod:`lerobot_sdn.integration`; looked up at call time, so the wrappers take effect when the plugin is imported
-before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot's own keys are left as they are:
+:mod:`lerobot_sdn.integration`; looked up at call time, so the wrappers take effect when the plugin is
+imported before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot's own keys are left as they
+are:
 
 - ``rollout``: after each batched rollout, the executed actions it returns (as sent to ``env.step``) give
   per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics.

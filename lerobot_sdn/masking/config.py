@@ -47,7 +47,7 @@ class MaskingConfig:
     """Token probability a phrase needs in a box for the box to be named by that phrase."""
 
     mask_type: MaskType = "box"
-    """``box``: each object's filled bounding box (the seed's choice); ``segmentation``: the object's pixel
+    """``box``: each object's filled bounding box (the paper's choice); ``segmentation``: the object's pixel
     mask. Both are grown by ``sdn.mask_pad_px``."""
 
     on_missing_object: OnMissingObject = "smoothness_only"
@@ -82,10 +82,12 @@ class MaskingConfig:
         def fail(name: str, problem: str, fix: str) -> None:
             raise SDNConfigError(f"sdn.masking.{name}", problem, fix)
 
-        for name, allowed in (("source", SOURCES), ("mask_type", MASK_TYPES), ("on_missing_object", ON_MISSING_OBJECT)):
+        choices = (("source", SOURCES), ("mask_type", MASK_TYPES), ("on_missing_object", ON_MISSING_OBJECT))
+        for name, allowed in choices:
             value = getattr(self, name)
             if value not in allowed:
-                fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.masking.{name} to one of them")
+                fail(name, f"{value!r} is not one of {allowed}",
+                     f"set --policy.sdn.masking.{name} to one of them")
         if self.source == "grounded_sam2":
             for name in ("detector", "tracker"):
                 if not getattr(self, name).strip():

@@ -18,7 +18,9 @@ from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, camera_name, mask_key
 
 
-def missing_objects(batch: dict[str, Any], image_keys: Iterable[str], masking: MaskingConfig) -> Tensor | None:
+def missing_objects(
+    batch: dict[str, Any], image_keys: Iterable[str], masking: MaskingConfig
+) -> Tensor | None:
     """``(B,)`` bool, set for the environments without an object to hide, or ``None`` when every one has one.
 
     Raises ``RuntimeError`` when some have none and ``masking.on_missing_object='error'``.

@@ -84,8 +84,12 @@ def with_masking_step(preprocessor: DataProcessorPipeline, policy_config: Any) -
     """``preprocessor`` with the masking step when the policy's SDN grounds with object masks that nobody
     else provides (``--policy.sdn.masking.source=observation``: the caller does), else unchanged."""
     sdn = policy_config.sdn
-    if not sdn.enable or sdn.corruption != "mask" or not sdn.uses_negatives or sdn.masking.source == "observation":
+    grounds_on_masks = sdn.enable and sdn.corruption == "mask" and sdn.uses_negatives
+    if not grounds_on_masks or sdn.masking.source == "observation":
         return preprocessor
     return insert_masking_step(
-        preprocessor, sdn, replan_every=policy_replan_every(policy_config), device=str(policy_config.device or "cpu")
+        preprocessor,
+        sdn,
+        replan_every=policy_replan_every(policy_config),
+        device=str(policy_config.device or "cpu"),
     )

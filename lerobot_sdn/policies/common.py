@@ -45,8 +45,8 @@ class SDNConfigFields:
         self.check_sdn()
 
     def check_sdn(self) -> None:
-        """The checks of ``sdn`` that need this policy (chunk, executed steps, action size, type); run when the
-        config is built, again when ``sdn`` is replaced (``sdn_config.json``) and when the policy is built
+        """The checks of ``sdn`` that need this policy (chunk, executed steps, action size, type); run when
+        the config is built, again when ``sdn`` is replaced (``sdn_config.json``) and when the policy is built
         (``--policy.type`` learns its action size from the dataset or env only then)."""
         action = self.output_features.get(ACTION)  # type: ignore[attr-defined]
         self.sdn.check_for_policy(self.chunk_size, self.n_action_steps,  # type: ignore[attr-defined]
@@ -54,7 +54,8 @@ class SDNConfigFields:
         reason = self.unsupported_corruptions.get(self.sdn.corruption)
         if reason:
             raise SDNConfigError("sdn.corruption", f"{self.sdn.corruption!r} is not available for "
-                                 f"{self.type}: {reason}", "choose another --policy.sdn.corruption")  # type: ignore[attr-defined]
+                                 f"{self.type}: {reason}",  # type: ignore[attr-defined]
+                                 "choose another --policy.sdn.corruption")
 
     def add_runtime_steps(self, preprocessor: Any) -> Any:
         """``preprocessor`` with the run-time steps these SDN settings need (see
@@ -98,8 +99,8 @@ def take_over_registry_slot(config_cls: type, policy_type: str) -> None:
 
 
 class SDNStepListener(Protocol):
-    """Observes an SDN policy (``policy.sdn_step_listeners``): called with the result of every SDN step, in the
-    thread that ran it (RTC runs steps in a background thread). A listener that also has
+    """Observes an SDN policy (``policy.sdn_step_listeners``): called with the result of every SDN step, in
+    the thread that ran it (RTC runs steps in a background thread). A listener that also has
     ``after_select_action(policy, replanned, seconds)`` is told of every ``select_action`` call, SDN on or
     off: whether it computed a new chunk, and its wall time."""
 
@@ -142,7 +143,7 @@ class SDNPolicyMixin:
         return len(self._queues[ACTION])  # type: ignore[attr-defined]  (SmolVLA's queue)
 
     def select_action(self, batch: dict[str, Tensor], *args: Any, **kwargs: Any) -> Tensor:
-        timers = [listener for listener in self.sdn_step_listeners if hasattr(listener, "after_select_action")]
+        timers = [each for each in self.sdn_step_listeners if hasattr(each, "after_select_action")]
         if not timers:
             return super().select_action(batch, *args, **kwargs)  # type: ignore[misc]
         replanning = self._queued_action_count() == 0

@@ -1,4 +1,4 @@
-"""Markdown tables of several runs, in the seed's layout: one row per method, one column per task."""
+"""Markdown tables of several runs, in the paper's layout: one row per method, one column per task."""
 
 from __future__ import annotations
 

@@ -70,8 +70,9 @@ class SDNPolicyServer(PolicyServer):
         flags = ["--sdn.masking.replan_every=1", *self.sdn_flags] if has_sdn else []
         try:
             config = PreTrainedConfig.from_pretrained(specs.pretrained_name_or_path, cli_overrides=flags)
-        except SDNConfigError as error:  # the checkpoint's sdn_config.json with these flags: this client's problem
-            self.logger.error(f"refusing {specs.pretrained_name_or_path} for {context.peer()}: {error.line()}")
+        except SDNConfigError as error:  # the checkpoint's settings with these flags: this client's problem
+            self.logger.error(f"refusing {specs.pretrained_name_or_path} for {context.peer()}: "
+                              f"{error.line()}")
             context.abort(grpc.StatusCode.INVALID_ARGUMENT, error.line())
         policy_class = lerobot_policies.get_policy_class(specs.policy_type)
         policy = policy_class.from_pretrained(specs.pretrained_name_or_path, config=config)
@@ -107,9 +108,9 @@ def start_server(config: PolicyServerConfig, sdn_flags: Sequence[str] = ()) -> t
     except RuntimeError:  # newer gRPC raises where older returns 0
         bound = 0
     if bound == 0:
-        raise SDNConfigError("port", f"cannot bind the policy server to {config.host}:{config.port}: the port is "
-                             "in use (another policy server?) or not available", "stop the process that holds "
-                             "it, or choose another --port")
+        raise SDNConfigError("port", f"cannot bind the policy server to {config.host}:{config.port}: the port "
+                             "is in use (another policy server?) or not available",
+                             "stop the process that holds it, or choose another --port")
     server.start()
     logger.info("SDN policy server on %s:%s, SDN flags %s", config.host, config.port, list(sdn_flags))
     return server, policy_server

@@ -10,7 +10,7 @@ observations.
 The step exists only in memory (:mod:`lerobot_sdn.runtime_steps`): it is never added to a training
 preprocessor (which lerobot-train saves into every checkpoint), and the pipeline that holds it saves itself
 without it. :class:`~lerobot_sdn.policies.groot.configuration_groot.GrootConfig` asks for it wherever a CLI
-builds a preprocessor. lerobot's factory finds ``make_groot_pre_post_processors`` here by its naming
+builds a preprocessor. lerobot's factory finds :func:`make_groot_pre_post_processors` here by its naming
 convention for new processors; it is lerobot's own.
 """
 
@@ -20,11 +20,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
-from lerobot.policies.groot.processor_groot import (
-    GrootN17PackInputsStep,
-    GrootN17VLMEncodeStep,
-    make_groot_pre_post_processors,
-)
+from lerobot.policies.groot import processor_groot as lerobot_groot_processors
+from lerobot.policies.groot.processor_groot import GrootN17PackInputsStep, GrootN17VLMEncodeStep
 from lerobot.processor import DataProcessorPipeline, ProcessorStep, TransitionKey
 from lerobot.processor.converters import create_transition
 from lerobot.utils.constants import OBS_IMAGES
@@ -32,8 +29,6 @@ from torch import Tensor
 
 from lerobot_sdn.adapters.groot import SDN_GROOT_INPUTS, GrootSDNInputs
 from lerobot_sdn.runtime_steps import RuntimeStep, insert_runtime_step
-
-__all__ = ["KeepCamerasStep", "make_groot_pre_post_processors", "with_sdn_inputs"]
 
 VLM_INPUTS = ("input_ids", "attention_mask", "pixel_values", "image_grid_thw", "mm_token_type_ids",
               "pixel_values_videos", "video_grid_thw")
@@ -102,3 +97,9 @@ def with_sdn_inputs(preprocessor: DataProcessorPipeline, config: Any) -> DataPro
         return preprocessor
     encoder = GrootObservationEncoder(pack, _only(preprocessor.steps, GrootN17VLMEncodeStep))
     return insert_runtime_step(preprocessor, preprocessor.steps.index(pack), KeepCamerasStep(encoder))
+
+
+def make_groot_pre_post_processors(config: Any, dataset_stats: Any = None, dataset_meta: Any = None):
+    """lerobot's ``make_groot_pre_post_processors``, looked up when called (so that what wraps it applies)."""
+    return lerobot_groot_processors.make_groot_pre_post_processors(
+        config, dataset_stats=dataset_stats, dataset_meta=dataset_meta)

@@ -46,8 +46,9 @@ class _GLThread:
     dropped without ``disconnect`` (lerobot's ``Robot.__del__`` disconnects it) still frees it here.
 
     The thread is a daemon, so it never keeps a process alive; and because a daemon thread stops running when
-    the interpreter finalises (where ``Robot.__del__`` would wait for it forever), a process that ends without
-    ``disconnect`` (a command failing after ``connect``) frees the physics at exit, while the thread still runs.
+    the interpreter finalises (where ``Robot.__del__`` would wait for it forever), a process that ends
+    without ``disconnect`` (a command failing after ``connect``) frees the physics at exit, while the thread
+    still runs.
     """
 
     def __init__(self, physics: Any, name: str) -> None:

@@ -1,0 +1,63 @@
+"""Bad input at run time: non-finite observations or candidates stop the step, empty object masks follow the
+missing-object rule."""
+
+import pytest
+import torch
+from test_policies import load, observation
+
+from lerobot_sdn.corruption import mask_key
+from lerobot_sdn.finite import NonFiniteError
+from lerobot_sdn.selection import select
+
+IMAGE = "observation.images.top"
+FLAGS = ("--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")
+
+
+@pytest.fixture(scope="module")
+def pi0(tiny_checkpoints):
+    folder = tiny_checkpoints["pi0"]
+    policy, cfg = load(folder, *FLAGS)
+    return policy, cfg, observation(folder, cfg)
+
+
+@pytest.mark.parametrize(("key", "value"), [("observation.state", float("nan")), (IMAGE, float("inf"))])
+def test_a_non_finite_observation_stops_the_step_naming_it(pi0, key, value):
+    policy, _, batch = pi0
+    batch = dict(batch)
+    batch[key] = batch[key].clone()
+    batch[key][1].view(-1)[3] = value
+    with pytest.raises(NonFiniteError, match=rf"{key} in environments \[1\]"):
+        policy.sdn_step(batch)
+
+
+def test_non_finite_candidates_are_never_ranked(tiny_checkpoints, pi0):
+    _, _, batch = pi0
+    policy, _ = load(tiny_checkpoints["pi0"], *FLAGS)
+    with torch.no_grad():
+        policy.model.action_out_proj.bias[0] = float("nan")  # a diverged model: every candidate is NaN
+    with pytest.raises(NonFiniteError, match=r"real observation .*\{0: \[0, 1, 2, 3\], 1: \[0, 1, 2, 3\]\}"):
+        policy.sdn_step(dict(batch))
+    assert policy.last_sdn_step is None
+
+
+def test_an_empty_supplied_mask_is_a_missing_object(pi0):
+    policy, cfg, batch = pi0
+    batch = dict(batch)
+    mask = batch[mask_key(IMAGE)].clone()
+    mask[0] = 0  # environment 0: nothing to hide, its negative would equal its real observation
+    batch[mask_key(IMAGE)] = mask
+    step = policy.sdn_step(batch)
+    g, s = cfg.sdn.horizons(cfg.chunk_size, cfg.n_action_steps)
+    alone = select(step.positives[:1], None, stages="smoothness", smoothness_horizon=s)
+    full = select(step.positives[1:], step.negatives[1:], knn_k=2, top_m=2, grounding_horizon=g,
+                  smoothness_horizon=s)
+    assert step.selection.index.tolist() == [alone.index.item(), full.index.item()]
+    grounding = step.selection.grounding
+    assert torch.isnan(grounding[0]).all() and not torch.isnan(grounding[1]).any()
+
+    cfg.sdn.masking.on_missing_object = "error"
+    try:
+        with pytest.raises(RuntimeError, match=r"no object to hide for environments \[0\]"):
+            policy.sdn_step(batch)
+    finally:
+        cfg.sdn.masking.on_missing_object = "smoothness_only"
