@@ -7,7 +7,7 @@ from test_policies import load, observation
 
 from lerobot_sdn.corruption import mask_key
 from lerobot_sdn.finite import NonFiniteError
-from lerobot_sdn.selection import select
+from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
 
 IMAGE = "observation.images.top"
 FLAGS = ("--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")
@@ -41,18 +41,18 @@ def test_non_finite_candidates_are_never_ranked(tiny_checkpoints, pi0):
 
 
 def test_an_empty_supplied_mask_is_a_missing_object(pi0):
+    """Environment 0 gets an empty mask: the step is the one the masking step's "not found" flag gives."""
     policy, cfg, batch = pi0
-    batch = dict(batch)
+    noise = torch.randn(2, 4, cfg.chunk_size, cfg.max_action_dim, generator=torch.Generator().manual_seed(1))
+    flagged = policy.sdn_step({**batch, MASKS_MISSING_KEY: torch.tensor([True, False])}, noise=noise)
     mask = batch[mask_key(IMAGE)].clone()
-    mask[0] = 0  # environment 0: nothing to hide, its negative would equal its real observation
-    batch[mask_key(IMAGE)] = mask
-    step = policy.sdn_step(batch)
-    g, s = cfg.sdn.horizons(cfg.chunk_size, cfg.n_action_steps)
-    alone = select(step.positives[:1], None, stages="smoothness", smoothness_horizon=s)
-    full = select(step.positives[1:], step.negatives[1:], knn_k=2, top_m=2, grounding_horizon=g,
-                  smoothness_horizon=s)
-    assert step.selection.index.tolist() == [alone.index.item(), full.index.item()]
+    mask[0] = 0  # nothing to hide: environment 0's negative would equal its real observation
+    batch = {**batch, mask_key(IMAGE): mask}
+    step = policy.sdn_step(batch, noise=noise)
+    assert torch.equal(step.selection.index, flagged.selection.index)
+    assert torch.equal(step.chunk, flagged.chunk)
     grounding = step.selection.grounding
+    torch.testing.assert_close(grounding, flagged.selection.grounding, equal_nan=True)
     assert torch.isnan(grounding[0]).all() and not torch.isnan(grounding[1]).any()
 
     cfg.sdn.masking.on_missing_object = "error"

@@ -1,10 +1,9 @@
 """Every command ends an invalid SDN setting, from flags or from ``sdn_config.json``, with a last line that
 names the setting, what is allowed and (for a file) the file, and prints no traceback.
 
-``lerobot-eval`` runs as its real console script (``--policy.type`` and ``--policy.path``). The other
-commands' entry points run one after another in one fresh interpreter, called as their console scripts call
-them (the command's module imported first, the plugin loaded by the entry point), so the test pays lerobot's
-import once.
+``lerobot-eval --policy.type`` runs as its real console script. The other cases run one after another in
+one fresh interpreter, each command's entry point called as its console script calls it (the command's module
+imported first, the plugin loaded by the entry point), so the test pays lerobot's import once.
 """
 
 import json
@@ -47,29 +46,20 @@ def sidecar(tiny_checkpoints, tmp_path):
     return write
 
 
-def lerobot_eval(*flags: str) -> str:
-    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", "--env.type=aloha", *flags], env=ENV,
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 1, done.stdout[-2000:] + done.stderr[-2000:]
-    return done.stdout + done.stderr
-
-
 def test_lerobot_eval_policy_type_flags():
-    output = lerobot_eval("--policy.type=pi0", "--policy.sdn.enable=true", "--policy.sdn.num_samples=4",
-                          "--policy.sdn.knn_k=4")
-    assert_ends_with(output, "sdn.knn_k", "[1, 3]", "got 4", "--policy.sdn.knn_k")
-
-
-def test_lerobot_eval_policy_path_sidecar(sidecar):
-    folder = sidecar("listed", "[6, 13]")
-    assert_ends_with(lerobot_eval(f"--policy.path={folder}"), SDN_CONFIG_NAME, str(folder / SDN_CONFIG_NAME))
+    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", "--env.type=aloha", "--policy.type=pi0",
+                           "--policy.sdn.enable=true", "--policy.sdn.num_samples=4", "--policy.sdn.knn_k=4"],
+                          env=ENV, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 1, done.stdout[-2000:] + done.stderr[-2000:]
+    assert_ends_with(done.stdout + done.stderr, "sdn.knn_k", "[1, 3]", "got 4", "--policy.sdn.knn_k")
 
 
 DRIVER = """
 import contextlib, importlib, io, json, sys
 from concurrent import futures
 
-import lerobot.scripts.lerobot_rollout, lerobot.scripts.lerobot_train  # as their console scripts do
+import lerobot.scripts.lerobot_eval, lerobot.scripts.lerobot_rollout, lerobot.scripts.lerobot_train  # as their
+# console scripts do
 
 def run(entry, argv):
     module, name = entry.split(":")
@@ -99,11 +89,14 @@ print(json.dumps(results))
 """
 
 
-def test_train_rollout_and_the_plugins_commands(tiny_checkpoints, sidecar, tmp_path):
+def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
+    listed = sidecar("listed", "[6, 13]")
     unknown_key = sidecar("unknown_key", '{"enable": true, "knn": 3}')
     rollout = ["--robot.type=sim_aloha", "--strategy.type=episodic", "--dataset.repo_id=local/rollout_x",
                "--dataset.single_task=x", f"--dataset.root={tmp_path / 'dataset'}"]
     commands = [
+        ("lerobot-eval", "lerobot.scripts.lerobot_eval:main",
+         ["lerobot-eval", "--env.type=aloha", f"--policy.path={listed}"]),
         ("lerobot-train", "lerobot.scripts.lerobot_train:main",
          ["lerobot-train", f"--policy.path={tiny_checkpoints['pi0']}", "--dataset.repo_id=local/x",
           "--policy.sdn.enable=true", "--policy.sdn.ignore_action_dims=[99]",
@@ -122,6 +115,7 @@ def test_train_rollout_and_the_plugins_commands(tiny_checkpoints, sidecar, tmp_p
     assert done.returncode == 0, done.stderr[-4000:]
     results = json.loads(done.stdout.strip().splitlines()[-1])
     expected = {
+        "lerobot-eval": (SDN_CONFIG_NAME, str(listed / SDN_CONFIG_NAME), "JSON list"),
         "lerobot-train": ("sdn.ignore_action_dims", "[99]", "[-14, 13]"),
         "lerobot-rollout": ("sdn: ", "knn", str(unknown_key / SDN_CONFIG_NAME)),
         "lerobot-sdn-rollout": ("sdn.method", "'cfg'", "add --policy.sdn.enable=true"),
