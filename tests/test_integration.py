@@ -3,6 +3,7 @@ listed in the README."""
 
 import importlib
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -39,8 +40,9 @@ def test_every_patch_holds_the_wrapper_of_lerobots_own_object():
         current = raw(owner, name) if isinstance(owner, type) else getattr(owner, name)
         original = function(current).__sdn_original__
         assert function(original).__module__.split(".")[0] in ("lerobot", "draccus"), patch.target
-        for holder in patch.holders:
-            assert getattr(importlib.import_module(holder), name) is current, holder
+        for holder in patch.holders:  # those imported (importing lerobot's policy server writes logs/ here)
+            if holder in sys.modules:
+                assert getattr(sys.modules[holder], name) is current, holder
     assert SDN_TYPES <= set(integration.sdn_policy_types())
     assert all(issubclass(PreTrainedConfig.get_choice_class(t), SDNConfigFields) for t in SDN_TYPES)
 
