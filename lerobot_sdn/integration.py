@@ -85,8 +85,9 @@ PATCHES: tuple[Patch, ...] = (
                    "lerobot.async_inference.policy_server")),
     Patch("lerobot.envs.configs:EnvConfig.create_envs", "lerobot_sdn.envs.vector:importing_env_package",
           "lerobot's async vector env workers (forkserver) never import the env's package, so "
-          "--env.type=aloha fails with 'Namespace gym_aloha not found'; the plugin's workers import it "
-          "first"),
+          "--env.type=aloha fails with 'Namespace gym_aloha not found', and a worker whose env lacks "
+          "task_description dies at lerobot-eval's probe; the plugin's workers import the package and answer "
+          "the probe as lerobot's sync path does"),
     Patch("lerobot.scripts.lerobot_eval:rollout",
           "lerobot_sdn.evaluation.lerobot_eval_hook:recording_rollouts",
           "lerobot-eval returns only what it measures: the executed actions of each rollout give JerkRMS and "

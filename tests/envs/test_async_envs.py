@@ -1,5 +1,6 @@
 """Stock ``--env.type=aloha`` in async vector envs (lerobot-eval's default for a batch): lerobot 0.6.1's
-forkserver workers never import gym-aloha; with the plugin they do."""
+forkserver workers never import gym-aloha, and gym-aloha has no ``task_description``, whose probe by
+lerobot-eval shuts an async worker down; with the plugin both work."""
 
 import gymnasium as gym
 import numpy as np
@@ -13,6 +14,8 @@ def test_stock_aloha_steps_in_async_workers():
         assert isinstance(env, gym.vector.AsyncVectorEnv)
         observation, _ = env.reset(seed=[0, 1])
         assert observation["agent_pos"].shape == (2, 14)
+        # what lerobot-eval asks before every step; a sync env raises and lerobot falls back to ``task``
+        assert list(env.call("task_description")) == list(env.call("task")) == ["insertion", "insertion"]
         observation, *_ = env.step(np.zeros((2, 14), dtype=np.float32))
         assert observation["pixels"]["top"].shape == (2, 480, 640, 3)
     finally:
