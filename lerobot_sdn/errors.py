@@ -64,7 +64,7 @@ def _chain(error: BaseException | None) -> Iterator[BaseException]:
 
 def find_config_error(error: BaseException | None) -> SDNConfigError | None:
     """The SDN setting error in ``error``'s chain of causes and contexts: an :class:`SDNConfigError`, or
-    draccus's error about a value it could not decode under an ``sdn`` field (a wrong type), if there is one."""
+    draccus's error about a value it could not decode under an ``sdn`` field (a wrong type), if any."""
     links = list(_chain(error))
     found = next((link for link in links if isinstance(link, SDNConfigError)), None)
     if found is not None:

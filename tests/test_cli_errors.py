@@ -58,8 +58,8 @@ DRIVER = """
 import contextlib, importlib, io, json, sys
 from concurrent import futures
 
-import lerobot.scripts.lerobot_eval, lerobot.scripts.lerobot_rollout, lerobot.scripts.lerobot_train  # as their
-# console scripts do
+# each command's module first, as its console script imports it
+import lerobot.scripts.lerobot_eval, lerobot.scripts.lerobot_rollout, lerobot.scripts.lerobot_train
 
 def run(entry, argv):
     module, name = entry.split(":")

@@ -17,7 +17,6 @@ import draccus
 import torch
 from draccus.choice_types import CHOICE_TYPE_KEY
 from draccus.parsers.encoding import encode_dataclass
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 

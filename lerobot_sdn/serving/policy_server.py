@@ -108,8 +108,8 @@ def start_server(config: PolicyServerConfig, sdn_flags: Sequence[str] = ()) -> t
     except RuntimeError:  # newer gRPC raises where older returns 0
         bound = 0
     if bound == 0:
-        raise SDNConfigError("port", f"cannot bind the policy server to {config.host}:{config.port}: the port "
-                             "is in use (another policy server?) or not available",
+        raise SDNConfigError("port", f"cannot bind the policy server to {config.host}:{config.port}: the "
+                             "port is in use (another policy server?) or not available",
                              "stop the process that holds it, or choose another --port")
     server.start()
     logger.info("SDN policy server on %s:%s, SDN flags %s", config.host, config.port, list(sdn_flags))

@@ -1,5 +1,5 @@
-"""The policy server answers a client whose checkpoint and the server's ``--sdn.*`` flags make invalid settings
-with the setting's one line as a gRPC error, and keeps serving."""
+"""The policy server answers a client whose checkpoint and the server's ``--sdn.*`` flags make invalid
+settings with the setting's one line as a gRPC error, and keeps serving."""
 
 import importlib
 import pickle
@@ -35,7 +35,8 @@ def test_invalid_settings_for_a_clients_checkpoint_abort_that_call(tiny_checkpoi
 
     # valid on their own (the checkpoint might set knn_k), invalid with this checkpoint's defaults (knn_k=6)
     server = server_module.SDNPolicyServer(PolicyServerConfig(), ["--sdn.enable=true", "--sdn.num_samples=4"])
-    request = SimpleNamespace(data=pickle.dumps(RemotePolicyConfig("pi0", str(tiny_checkpoints["pi0"]), {}, 5)))
+    specs = RemotePolicyConfig("pi0", str(tiny_checkpoints["pi0"]), {}, 5)
+    request = SimpleNamespace(data=pickle.dumps(specs))
     context = RecordingContext()
     with pytest.raises(Aborted):
         server.SendPolicyInstructions(request, context)

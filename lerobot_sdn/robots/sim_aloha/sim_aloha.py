@@ -55,8 +55,9 @@ class _GLThread:
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._serve, args=(physics,), name=name, daemon=True)
         self._thread.start()
-        # dm_control registers its own exit handler, which frees the context from the main thread (an EGL
-        # error), when the context is made; made here first, it runs after this one, which frees it properly.
+        # Making a render context registers dm_control's exit handler, which would free the context from the
+        # main thread (an EGL error). Made here, before close is registered, that handler runs after close
+        # (exit handlers run last-registered first), and close frees the context on this thread.
         self.run(lambda physics: physics.contexts)
         atexit.register(self.close)
 
