@@ -7,7 +7,7 @@ from lerobot.policies.pi0.configuration_pi0 import PI0Config
 from lerobot.policies.xvla.configuration_xvla import XVLAConfig
 
 import lerobot_sdn  # noqa: F401  (installs the wrapper, as lerobot's CLIs do)
-from lerobot_sdn.envs.xvla_processors import install_xvla_env_processors
+from lerobot_sdn import integration
 
 
 def step_names(pipelines):
@@ -24,8 +24,15 @@ def test_xvla_keeps_lerobots_libero_processors_on_libero_only():
     assert step_names(make(env_cfg=LiberoEnv(), policy_cfg=PI0Config())) == [["LiberoProcessorStep"], []]
 
 
-def test_install_is_idempotent():
+def test_install_is_idempotent_and_uninstall_restores_lerobots():
+    target = "lerobot.envs.factory:make_env_pre_post_processors"
     before = lerobot.envs.factory.make_env_pre_post_processors
-    install_xvla_env_processors()
+    integration.install([target])
     assert lerobot.envs.factory.make_env_pre_post_processors is before
     assert lerobot.envs.make_env_pre_post_processors is before
+    integration.uninstall([target])
+    try:
+        assert lerobot.envs.make_env_pre_post_processors is before.__sdn_original__
+        assert lerobot.envs.factory.make_env_pre_post_processors is before.__sdn_original__
+    finally:
+        integration.install([target])

@@ -5,6 +5,7 @@ from typing import ClassVar
 
 from lerobot.policies.xvla.configuration_xvla import XVLAConfig as LeRobotXVLAConfig
 
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.policies.common import SDNConfigFields, take_over_registry_slot
 
 _OWN_LOOP = ("the guided sampler runs lerobot's Euler loop over a velocity, and X-VLA integrates with its "
@@ -23,11 +24,11 @@ class XVLAConfig(SDNConfigFields, LeRobotXVLAConfig):
         "attention takes none)" + _USE_INSTEAD,
     }
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def check_sdn(self) -> None:
+        super().check_sdn()
         if self.sdn.corruption == "state" and not self.use_proprio:
-            raise ValueError("sdn.corruption: 'state' needs a policy that reads the state, and this X-VLA "
-                             "has use_proprio=false; use mask or text")
+            raise SDNConfigError("sdn.corruption", "'state' needs a policy that reads the state, and this X-VLA "
+                                 "has use_proprio=false", "use --policy.sdn.corruption=mask or text")
 
 
 take_over_registry_slot(XVLAConfig, "xvla")
