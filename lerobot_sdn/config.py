@@ -105,6 +105,11 @@ class SDNConfig:
     """Seed of SDN's own noise generator, set once when the policy is built; ``None`` draws from torch's
     global generator like lerobot's sampler does."""
 
+    record_candidates: bool = False
+    """lerobot-eval also writes every replanning step's candidates from the real observation (in the policy's
+    output space), their scores and the pick to ``sdn_candidates.jsonl`` beside ``eval_info.json``, one line
+    per step and environment (N chunks a line: large)."""
+
     def __post_init__(self) -> None:
         def fail(name: str, problem: str, fix: str) -> None:
             raise SDNConfigError(f"sdn.{name}", problem, fix)

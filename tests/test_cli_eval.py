@@ -49,18 +49,26 @@ def test_lerobot_eval_with_simulator_object_masks(tiny_checkpoints, tmp_path):
 
 def test_lerobot_eval_runs_sdn_on_diffusion_policy_with_simulator_masks(tiny_diffusion, tmp_path):
     """Diffusion Policy (DDPM checkpoint, run with DDIM as lerobot's flag allows) with the default mask
-    corruption: 12 steps, 5 executed per chunk, so 3 replanning steps in each of the 2 episodes."""
+    corruption: 12 steps, 5 executed per chunk, so 3 replanning steps in each of the 2 episodes; with DDIM every
+    step's candidates are written beside eval_info.json too."""
     for scheduler in ("DDPM", "DDIM"):
         out = tmp_path / scheduler
         log = run_eval(tiny_diffusion["DDPM"], out, "--eval.n_episodes=2", "--eval.batch_size=1",
                        "--env.episode_length=12", "--env.observation_height=96", "--env.observation_width=128",
                        f"--policy.noise_scheduler_type={scheduler}", "--policy.sdn.enable=true",
                        "--policy.sdn.masking.source=simulator", "--policy.sdn.num_samples=4",
-                       "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2", env_type="aloha_fast_sdn")
-        assert len(re.findall(r"SDN picked \[\d+\] of 4", log)) == 6, log[-4000:]
+                       "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2",
+                       f"--policy.sdn.record_candidates={str(scheduler == 'DDIM').lower()}", env_type="aloha_fast_sdn")
+        picks = [int(i) for i in re.findall(r"SDN picked \[(\d+)\] of 4", log)]
+        assert len(picks) == 6, log[-4000:]
         assert "stage 1 skipped" not in log
         run = json.loads((out / "eval_info.json").read_text())["overall"]["sdn_metrics"]["run"]
         assert (run["policy_type"], run["method"], run["num_candidates"]) == ("diffusion", "sdn", 4)
+    lines = [json.loads(line) for line in (out / "sdn_candidates.jsonl").read_text().splitlines()]
+    assert [(line["episode_ix"], line["step"]) for line in lines] == [(e, s) for e in (0, 1) for s in (0, 5, 10)]
+    assert [line["chosen"] for line in lines] == picks
+    assert all(len(line["positives"]) == 4 and len(line["positives"][0]) == 15 for line in lines)
+    assert not (tmp_path / "DDPM" / "sdn_candidates.jsonl").exists()
 
 
 def test_lerobot_eval_runs_sdn_on_xvla_with_simulator_masks(tiny_xvla, tmp_path):

@@ -40,12 +40,16 @@ from lerobot_sdn.evaluation.episodes import (
     episodes_from_rollout,
     format_summary,
 )
-from lerobot_sdn.evaluation.recorder import ReplanRecorder
+from lerobot_sdn.evaluation.recorder import ReplanRecorder, candidate_lines
 
 logger = logging.getLogger("lerobot_sdn")
 
 FAN_FILE = "sdn_candidate_fan.json"
 """Sidecar of ``eval_info.json`` with one replanning step's candidates (see ``CandidateFan``)."""
+
+CANDIDATES_FILE = "sdn_candidates.jsonl"
+"""Sidecar of ``eval_info.json`` with every step's candidates, with ``--policy.sdn.record_candidates=true``
+(see :func:`~lerobot_sdn.evaluation.recorder.candidate_lines`)."""
 
 
 def run_description(policy: Any) -> dict[str, Any]:
@@ -64,7 +68,8 @@ def run_description(policy: Any) -> dict[str, Any]:
 class EvalCollector:
     """The plugin's records of one ``eval_policy_all`` call, keyed by ``(task_group, task_id)``."""
 
-    def __init__(self, envs: dict[str, dict[int, Any]], policy: Any, records_policy: bool) -> None:
+    def __init__(self, envs: dict[str, dict[int, Any]], policy: Any, records_policy: bool,
+                 output_dir: Path | None = None, n_episodes: int | None = None) -> None:
         self.task_of = {
             id(env): (group, task_id) for group, tasks in envs.items() for task_id, env in tasks.items()
         }
@@ -74,6 +79,17 @@ class EvalCollector:
         self.fps: float | None = None
         self.batch_size: int | None = None
         self._lock = threading.Lock()
+        self.n_episodes = n_episodes
+        """Episodes per task; the last batch's extra environments, which lerobot drops, are not written."""
+        sdn = getattr(policy.config, "sdn", None)
+        self.candidates_file: Path | None = None
+        if sdn is not None and sdn.enable and sdn.record_candidates and self.recorder is not None:
+            if output_dir is None:
+                raise ValueError("sdn.record_candidates: lerobot-eval gave no output folder to write "
+                                 f"{CANDIDATES_FILE} to")
+            output_dir.mkdir(parents=True, exist_ok=True)
+            self.candidates_file = output_dir / CANDIDATES_FILE
+            self.candidates_file.write_text("")
 
     def start_rollout(self) -> None:
         if self.recorder is not None:
@@ -86,6 +102,11 @@ class EvalCollector:
         key = self.task_of[id(env)]
         with self._lock:
             self.fps, self.batch_size = fps, data[ACTION].shape[0]
+            if self.candidates_file is not None:
+                lines = [line for line in candidate_lines(replans, len(self.episodes[key]), key)
+                         if self.n_episodes is None or line["episode_ix"] < self.n_episodes]
+                with self.candidates_file.open("a") as file:
+                    file.writelines(json.dumps(line) + "\n" for line in lines)
             self.episodes[key].extend(episodes)
             if replans is not None:
                 self.replan_seconds[key].extend(r.seconds for r in replans)
@@ -172,7 +193,8 @@ def adding_sdn_metrics(original: Callable) -> Callable:
         arguments = bound.arguments
         policy = arguments["policy"]
         collector = EvalCollector(
-            arguments["envs"], policy, records_policy=arguments["max_parallel_tasks"] <= 1
+            arguments["envs"], policy, records_policy=arguments["max_parallel_tasks"] <= 1,
+            output_dir=_output_dir(arguments), n_episodes=arguments["n_episodes"],
         )
         _active.collector = collector
         if collector.recorder is not None:

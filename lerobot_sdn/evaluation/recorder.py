@@ -45,11 +45,13 @@ class ReplanRecord:
         step: index of the call within the rollout (= the environment step it acted on).
         seconds: wall time of the call (the whole ``select_action``, GPU work included).
         diagnostics: how the chunk was chosen, ``None`` when lerobot's own sampler ran (SDN disabled).
+        sdn_step: the step itself, kept when the policy's ``sdn.record_candidates`` is set.
     """
 
     step: int
     seconds: float
     diagnostics: StepDiagnostics | None
+    sdn_step: SDNStep | None = None
 
 
 @dataclass
@@ -121,7 +123,8 @@ class ReplanRecorder:
         step, self._step = self._step, None
         if replanned:
             diagnostics = None if step is None else step_diagnostics(step, policy.config)
-            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics))
+            kept = step if step is not None and policy.config.sdn.record_candidates else None
+            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics, kept))
             if step is not None and self.fan is None:
                 self.fan = _fan_of(step, self.calls)
         self.calls += 1
@@ -137,3 +140,26 @@ def _fan_of(step: SDNStep, call: int) -> CandidateFan:
         chunk=step.chunk[0].tolist(),
         index=int(step.selection.index[0]),
     )
+
+
+def candidate_lines(replans: list[ReplanRecord], first_episode: int, task: tuple[str, int]) -> list[dict]:
+    """``sdn_candidates.jsonl`` lines of one rollout's kept steps, one per step and environment; environment
+    ``b`` of the batch is episode ``first_episode + b`` of ``task`` (group, id)."""
+    lines = []
+    for replan in replans:
+        step = replan.sdn_step
+        if step is None:
+            continue
+        for env in range(step.positives.shape[0]):
+            lines.append({
+                "task_group": task[0],
+                "task_id": task[1],
+                "episode_ix": first_episode + env,
+                "step": replan.step,
+                "method": step.method,
+                "chosen": int(step.selection.index[env]),
+                "grounding": _defined(step.selection.grounding[env].float().cpu()),
+                "smoothness": _defined(step.selection.smoothness[env].float().cpu()),
+                "positives": step.positives[env].float().cpu().numpy().round(5).tolist(),
+            })
+    return lines
