@@ -3,13 +3,14 @@
 An adapter splits a flow-matching policy's sampler in two: ``encode`` runs the expensive prefix (vision and
 language backbone) once per observation; ``velocity`` runs the action expert for a batch of noisy chunks. The
 loop here encodes ``B'`` observations once, repeats the prefix to ``N`` candidates each, and integrates all
-``B'·N`` noises in a single batched Euler loop, with lerobot's own integrator (RTC included). A model whose
-flow runs another way (GR00T integrates t from 0 to 1 with its own step schedule and guidance) brings its own
-loop: see :class:`SelfIntegratingSampler`.
+``B'·N`` noises in a single batched Euler loop, with lerobot's own integrator (RTC included), or in equal rounds
+of noises over the same prefix (adaptive N). A model whose flow runs another way (GR00T integrates t from 0 to
+1 with its own step schedule and guidance) brings its own loop: see :class:`SelfIntegratingSampler`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -115,34 +116,84 @@ class LeRobotFlowMatchingSampler:
         return {"rtc_processor": self.policy.model.rtc_processor, "rtc_enabled": self.policy._rtc_enabled()}  # noqa: SLF001
 
 
-def sample_candidates(
+class WrappedSampler:
+    """A sampler built on another one, ``base``: its geometry, decoding and RTC hooks, and by default its prefix
+    and velocity, which subclasses change (a guided velocity, compiled functions)."""
+
+    def __init__(self, base: CandidateSampler) -> None:
+        self.base = base
+
+    @property
+    def chunk_size(self) -> int:
+        return self.base.chunk_size
+
+    @property
+    def noise_dim(self) -> int:
+        return self.base.noise_dim
+
+    @property
+    def num_steps(self) -> int:
+        return self.base.num_steps
+
+    def encode(self, batch: dict[str, Any]) -> Prefix:
+        return self.base.encode(batch)
+
+    def velocity(self, prefix: Prefix, x_t: Tensor, t: Tensor) -> Tensor:
+        return self.base.velocity(prefix, x_t, t)
+
+    def decode(self, x: Tensor) -> Tensor:
+        return self.base.decode(x)
+
+    def rtc(self) -> dict[str, Any]:
+        return self.base.rtc()
+
+
+def candidate_rounds(
     sampler: CandidateSampler,
     batch: dict[str, Any],
     noise: Tensor,
+    round_size: int,
     *,
     inference_delay: int | None = None,
     prev_chunk_left_over: Tensor | None = None,
     execution_horizon: int | None = None,
-) -> Tensor:
-    """Chunks ``(B', N, L, D)`` for every observation of ``batch`` and every one of its ``N`` noises.
+) -> Iterator[Tensor]:
+    """Chunks ``(B', round_size, L, D)`` for every observation of ``batch``, one round of noises at a time.
 
-    ``noise`` is ``(B', N, chunk_size, noise_dim)``. RTC guidance, when the policy has it enabled, applies to
-    every candidate: ``prev_chunk_left_over`` ``(B', T, A)`` is repeated to each observation's candidates.
+    ``noise`` is ``(B', N, chunk_size, noise_dim)``; round ``j`` integrates ``noise[:, j*r : (j+1)*r]``, so
+    the rounds so far always hold a prefix of the ``N`` noises. The prefix is encoded once, when the first round
+    is asked for, and repeated to ``round_size`` once: every round has the same shape, which a compiled velocity
+    needs to run one graph. ``round_size`` must divide ``N``. RTC guidance, when the policy has it enabled,
+    applies to every candidate: ``prev_chunk_left_over`` ``(B', T, A)`` is repeated to each observation's
+    candidates.
     """
     rows, n = noise.shape[:2]
-    prefix = sampler.encode(batch).repeat(n)
-    if prefix.batch_size != rows * n:
-        raise ValueError(f"noise covers {rows} observations, the batch {prefix.batch_size // n}")
+    if not 0 < round_size <= n or n % round_size:
+        raise ValueError(f"round_size={round_size} must divide the {n} noises per observation")
+    prefix = sampler.encode(batch).repeat(round_size)
+    if prefix.batch_size != rows * round_size:
+        raise ValueError(f"noise covers {rows} observations, the batch {prefix.batch_size // round_size}")
     if prev_chunk_left_over is not None:
-        prev_chunk_left_over = prev_chunk_left_over.repeat_interleave(n, dim=0)
+        prev_chunk_left_over = prev_chunk_left_over.repeat_interleave(round_size, dim=0)
     guidance = {"inference_delay": inference_delay, "prev_chunk_left_over": prev_chunk_left_over,
                 "execution_horizon": execution_horizon}
-    if isinstance(sampler, SelfIntegratingSampler):
-        x = sampler.integrate(prefix, noise.flatten(0, 1), **guidance)
-    else:
-        x = euler_integrate(lambda x_t, t: sampler.velocity(prefix, x_t, t), noise.flatten(0, 1),
-                            sampler.num_steps, **guidance, **sampler.rtc())
-    return sampler.decode(x).unflatten(0, (rows, n))
+    for start in range(0, n, round_size):
+        x_1 = noise[:, start : start + round_size].flatten(0, 1)
+        if isinstance(sampler, SelfIntegratingSampler):
+            x = sampler.integrate(prefix, x_1, **guidance)
+        else:
+            x = euler_integrate(lambda x_t, t: sampler.velocity(prefix, x_t, t), x_1, sampler.num_steps,
+                                **guidance, **sampler.rtc())
+        yield sampler.decode(x).unflatten(0, (rows, round_size))
+
+
+def sample_candidates(
+    sampler: CandidateSampler, batch: dict[str, Any], noise: Tensor, **kwargs: Any
+) -> Tensor:
+    """Chunks ``(B', N, L, D)`` for every observation of ``batch`` and every one of its ``N`` noises: one round
+    of :func:`candidate_rounds` (same keyword arguments)."""
+    (chunks,) = candidate_rounds(sampler, batch, noise, noise.shape[1], **kwargs)
+    return chunks
 
 
 def draw_noise(shape: tuple[int, ...], device: torch.device, generator: torch.Generator | None) -> Tensor:

@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import torch
 from torch import Tensor, nn
 
-from lerobot_sdn.adapters.base import CandidateSampler, Prefix, draw_noise
+from lerobot_sdn.adapters.base import CandidateSampler, Prefix, WrappedSampler, draw_noise
 from lerobot_sdn.adapters.paligemma import PaliGemmaCandidateSampler, PI05CandidateSampler
 from lerobot_sdn.corruption import hide_instruction
 
@@ -44,25 +44,13 @@ class PerturbedBranch(Protocol):
         """Active while the perturbed velocity is computed."""
 
 
-class GuidedSampler:
+class GuidedSampler(WrappedSampler):
     """A ``CandidateSampler`` whose velocity is :func:`guided_velocity` of ``base`` and a perturbed branch."""
 
     def __init__(self, base: CandidateSampler, branch: PerturbedBranch, weight: float) -> None:
-        self.base = base
+        super().__init__(base)
         self.branch = branch
         self.weight = weight
-
-    @property
-    def chunk_size(self) -> int:
-        return self.base.chunk_size
-
-    @property
-    def noise_dim(self) -> int:
-        return self.base.noise_dim
-
-    @property
-    def num_steps(self) -> int:
-        return self.base.num_steps
 
     def encode(self, batch: dict[str, Any]) -> Prefix:
         prefix = self.base.encode(batch)
@@ -80,12 +68,6 @@ class GuidedSampler:
         with self.branch.perturbation():
             v_perturbed = self.base.velocity(perturbed, x_t, t)
         return guided_velocity(v, v_perturbed, self.weight)
-
-    def decode(self, x: Tensor) -> Tensor:
-        return self.base.decode(x)
-
-    def rtc(self) -> dict[str, Any]:
-        return self.base.rtc()
 
 
 def _sub_prefix(prefix: Prefix, tag: str) -> Prefix | None:
