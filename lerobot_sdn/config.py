@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -19,6 +21,8 @@ SCORES = ("paper", "official")
 CORRUPTIONS = ("mask", "text", "state")
 METHODS = ("sdn", "cfg", "wng", "acg", "pcd", "best_of_n_random")
 GUIDANCE_METHODS = ("cfg", "wng", "acg")
+
+logger = logging.getLogger("lerobot_sdn")
 
 
 @dataclass
@@ -57,6 +61,20 @@ class SDNConfig:
 
     top_m: int = 3
     """M: candidates that stage 1 (grounding) passes on to stage 2 (smoothness)."""
+
+    adaptive: bool = False
+    """Adaptive N: draw the ``num_samples`` noises up front, sample their candidates ``adaptive_round`` at a time
+    (the prefix encoded once per step) and stop as soon as the pick has settled
+    (:func:`lerobot_sdn.selection.pick_settled`), never beyond ``num_samples``; off, every step samples all N.
+    Only for ``method=sdn``."""
+
+    adaptive_round: int = 4
+    """Adaptive N: candidates added per round; must divide ``num_samples``, so that every round has one shape
+    (one compiled graph under ``compile_model``)."""
+
+    adaptive_patience: int = 1
+    """Adaptive N: consecutive rounds that must leave every environment's pick and stage-1 shortlist unchanged
+    before the step stops; higher agrees more often with fixed N and samples more."""
 
     stages: Literal["full", "grounding", "smoothness"] = "full"
     """``full`` = grounding then smoothness; ``grounding`` or ``smoothness`` alone for the seed's ablations."""
@@ -126,10 +144,52 @@ class SDNConfig:
             fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}")
         if self.energy_weight < 0:
             fail("energy_weight", f"must be >= 0, got {self.energy_weight}")
+        self._check_adaptive(fail)
         for name in ("grounding_horizon", "smoothness_horizon"):
             value = getattr(self, name)
             if value is not None and value < 1:
                 fail(name, f"must be positive, got {value}")
+
+    def _check_adaptive(self, fail: Callable[[str, str], None]) -> None:
+        if self.adaptive_round < 1:
+            fail("adaptive_round", f"must be at least 1, got {self.adaptive_round}")
+        if self.adaptive_patience < 1:
+            fail("adaptive_patience", f"must be at least 1, got {self.adaptive_patience}")
+        if not self.adaptive:
+            return
+        if self.method != "sdn":
+            fail("adaptive", f"the stopping rule watches SDN's two-stage pick, so it needs method='sdn', got "
+                 f"method={self.method!r}: set --policy.sdn.adaptive=false or --policy.sdn.method=sdn")
+        if self.num_samples % self.adaptive_round:
+            divisors = [d for d in range(1, self.num_samples + 1) if self.num_samples % d == 0]
+            fail("adaptive_round", f"must divide num_samples={self.num_samples} (every round has the same "
+                 f"shape): one of {divisors}, got {self.adaptive_round}")
+        if self.adaptive_earliest_stop >= self.num_samples:
+            logger.warning(
+                "sdn.adaptive: with knn_k=%d, top_m=%d, adaptive_round=%d and adaptive_patience=%d the pick is "
+                "first compared after %d candidates and can settle after %d at the earliest, so every step "
+                "samples all num_samples=%d: choose a smaller adaptive_round or patience, or more num_samples",
+                self.knn_k, self.top_m, self.adaptive_round, self.adaptive_patience,
+                self.adaptive_earliest_stop - self.adaptive_patience * self.adaptive_round,
+                self.adaptive_earliest_stop, self.num_samples)
+
+    @property
+    def adaptive_earliest_stop(self) -> int:
+        """Adaptive N: the fewest candidates after which a step can stop (the first round with enough candidates
+        for the selection, then ``adaptive_patience`` stable rounds)."""
+        first = -(-self.fewest_candidates // self.adaptive_round) * self.adaptive_round
+        return first + self.adaptive_patience * self.adaptive_round
+
+    @property
+    def fewest_candidates(self) -> int:
+        """The fewest candidates the selection accepts under these settings (stage 1 compares each candidate
+        with ``knn_k`` others, stage 2 needs ``top_m``)."""
+        fewest = 1
+        if self.uses_grounding:
+            fewest = self.knn_k + 1
+        if self.uses_grounding and self.uses_smoothness:
+            fewest = max(fewest, self.top_m)
+        return fewest
 
     @property
     def uses_grounding(self) -> bool:

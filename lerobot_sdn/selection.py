@@ -17,6 +17,7 @@ Higher grounding is better (far from the negative set, inside a dense positive m
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -193,3 +194,33 @@ def select(
     index = torch.gather(shortlist, 1, pool_scores.argmin(-1, keepdim=True))[:, 0]
     smoothness = nan.scatter(1, shortlist, pool_scores)
     return SelectionResult(index=index, grounding=grounding, smoothness=smoothness, shortlist=shortlist)
+
+
+def stable_picks(previous: SelectionResult, current: SelectionResult) -> Tensor:
+    """``(B,)`` whether each environment's pick and stage-1 shortlist are the same in ``current`` as in
+    ``previous``, the selection over fewer candidates (a prefix of ``current``'s).
+
+    The shortlist is compared as a set (its order is stage 1's ranking, which stage 2 does not read). Without
+    stage 1 the shortlist is every candidate so far, which grows with each round: only the pick is compared.
+    """
+    same = previous.index == current.index
+    if previous.shortlist.shape == current.shortlist.shape:
+        same &= (previous.shortlist.sort(dim=-1).values == current.shortlist.sort(dim=-1).values).all(dim=-1)
+    return same
+
+
+def pick_settled(rounds: Sequence[SelectionResult], patience: int = 1) -> bool:
+    """Adaptive N's stopping rule over the selections after each round so far (oldest first): further
+    candidates are taken to be unlikely to change the pick once, in every environment, each of the last
+    ``patience`` rounds left the pick and stage 1's shortlist unchanged (:func:`stable_picks`).
+
+    New candidates can change the pick only by changing stage 1's shortlist, by entering it (better grounded
+    than one kept) or by moving the others' kNN distances enough to swap one out; stage 2 then scores another
+    set (with stage 1 off, by being smoother). A round that changed neither the shortlist nor the pick,
+    ``patience`` times in a row, is the evidence that more candidates would not either.
+    """
+    if patience < 1:
+        raise ValueError(f"patience must be at least 1, got {patience}")
+    if len(rounds) <= patience:
+        return False
+    return all(bool(stable_picks(a, b).all()) for a, b in itertools.pairwise(rounds[-patience - 1 :]))

@@ -5,7 +5,15 @@ import math
 import pytest
 import torch
 
-from lerobot_sdn.selection import grounding_scores, jerk_rms, official_smoothness, select
+from lerobot_sdn.selection import (
+    SelectionResult,
+    grounding_scores,
+    jerk_rms,
+    official_smoothness,
+    pick_settled,
+    select,
+    stable_picks,
+)
 
 
 def chunks(values):
@@ -158,3 +166,36 @@ def test_batched_selection_equals_one_environment_at_a_time():
             single = select(pos[b : b + 1], neg[b : b + 1], score=score, knn_k=3, top_m=3, ignore_dims=[2])
             assert single.index.item() == batched.index[b].item()
             assert torch.allclose(single.grounding[0], batched.grounding[b])
+
+
+def picked(index, shortlist):
+    """A selection record with only what the stopping rule reads (one entry per environment)."""
+    index, shortlist = torch.tensor(index), torch.tensor(shortlist)
+    nan = torch.full((len(index), 1), float("nan"))
+    return SelectionResult(index=index, grounding=nan, smoothness=nan, shortlist=shortlist)
+
+
+def test_stable_picks_compares_the_pick_and_the_shortlist_as_a_set():
+    before = picked([4, 1], [[4, 2, 0], [1, 3, 5]])
+    assert stable_picks(before, picked([4, 1], [[0, 4, 2], [1, 3, 5]])).tolist() == [True, True]  # reordered
+    assert stable_picks(before, picked([4, 1], [[4, 2, 7], [1, 3, 5]])).tolist() == [False, True]  # 7 came in
+    assert stable_picks(before, picked([2, 1], [[4, 2, 0], [5, 3, 1]])).tolist() == [False, True]  # new pick
+    # without stage 1 the "shortlist" is every candidate so far, and grows: only the pick counts
+    assert stable_picks(picked([3], [[0, 1, 2, 3]]), picked([3], [[0, 1, 2, 3, 4, 5]])).tolist() == [True]
+    assert stable_picks(picked([3], [[0, 1, 2, 3]]), picked([5], [[0, 1, 2, 3, 4, 5]])).tolist() == [False]
+
+
+def test_pick_settled_by_hand():
+    a, a_reordered = picked([4], [[4, 2, 0]]), picked([4], [[2, 0, 4]])
+    b = picked([2], [[4, 2, 0]])
+    assert not pick_settled([a])  # one round has nothing to compare with
+    assert pick_settled([a, a_reordered])
+    assert not pick_settled([a, b])
+    assert not pick_settled([b, a, a], patience=2)  # only one stable round in a row
+    assert pick_settled([b, a, a, a], patience=2)
+    assert not pick_settled([a, a, b], patience=1)  # the last round changed the pick
+    # every environment must have settled
+    two = [picked([4, 1], [[4, 2], [1, 3]]), picked([4, 3], [[4, 2], [1, 3]])]
+    assert not pick_settled(two)
+    with pytest.raises(ValueError, match="patience"):
+        pick_settled([a, a], patience=0)
