@@ -7,19 +7,22 @@ module knows the math, and the policy classes only route ``predict_action_chunk`
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import torch
 from torch import Tensor
 
-from lerobot_sdn.adapters.base import CandidateSampler, draw_noise, sample_candidates
+from lerobot_sdn.adapters.base import CandidateSampler, candidate_rounds, draw_noise
+from lerobot_sdn.compile import for_compile_model
 from lerobot_sdn.corruption import negative_observation, stack_observations
 from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
-from lerobot_sdn.methods import METHODS, Choice
-from lerobot_sdn.selection import SelectionResult
+from lerobot_sdn.methods import METHODS, Choice, Method
+from lerobot_sdn.selection import SelectionResult, pick_settled
 
 logger = logging.getLogger("lerobot_sdn")
 
@@ -36,6 +39,8 @@ class SDNStep:
         noise: ``(B, N, L, noise_dim)`` the initial noises, shared by both sets.
         seconds: wall time of the step (sampling and selection).
         method: the ``sdn.method`` that ran (``sdn`` or a baseline, see :mod:`lerobot_sdn.methods`).
+        adaptive_limit: with adaptive N, ``num_samples``, the most candidates the step could have sampled (the
+            candidates it did sample are ``positives.shape[1]``, their noises ``noise``); ``None`` without.
     """
 
     chunk: Tensor
@@ -45,6 +50,12 @@ class SDNStep:
     noise: Tensor
     seconds: float
     method: str = "sdn"
+    adaptive_limit: int | None = None
+
+    @property
+    def num_candidates(self) -> int:
+        """Candidates sampled per environment and observation."""
+        return self.positives.shape[1]
 
     def summary(self) -> str:
         """One log line: chosen candidates with their scores."""
@@ -52,7 +63,8 @@ class SDNStep:
         idx = self.selection.index.cpu()
         grounding = self.selection.grounding.cpu()[rows, idx]
         smoothness = self.selection.smoothness.cpu()[rows, idx]
-        return (f"{self.method.upper()} picked {idx.tolist()} of {self.positives.shape[1]} | grounding R="
+        adaptive = "" if self.adaptive_limit is None else f" (adaptive, at most {self.adaptive_limit})"
+        return (f"{self.method.upper()} picked {idx.tolist()} of {self.num_candidates}{adaptive} | grounding R="
                 f"{[round(v, 4) for v in grounding.tolist()]} | smoothness S={[round(v, 4) for v in smoothness.tolist()]}"
                 f" | {self.seconds * 1000:.0f} ms")
 
@@ -64,6 +76,11 @@ def _batch_size(batch: dict[str, Any]) -> int:
     raise ValueError("the observation holds no batched tensor")
 
 
+def _extended(candidates: Tensor | None, more: Tensor) -> Tensor:
+    """``candidates`` ``(B, n, L, D)`` followed by ``more`` along the candidate axis."""
+    return more if candidates is None else torch.cat([candidates, more], dim=1)
+
+
 class SelectedDiffusionNoise:
     """Runs SDN for one policy; reads ``policy_config.sdn`` at every step, so settings may change between steps."""
 
@@ -72,6 +89,8 @@ class SelectedDiffusionNoise:
         self.policy_config = policy_config
         sdn = getattr(policy_config, "sdn", None)
         self.generator = None if sdn is None or sdn.seed is None else torch.Generator().manual_seed(sdn.seed)
+        self._eager_logged: set[str] = set()
+        """Methods already logged as running eager under ``compile_model`` (logged once each)."""
 
     def noise_shape(self, batch_size: int) -> tuple[int, int, int, int]:
         """Shape of the candidate noises for ``batch_size`` environments."""
@@ -96,7 +115,7 @@ class SelectedDiffusionNoise:
         """
         start = time.perf_counter()
         sdn = self.policy_config.sdn
-        grounding_horizon, smoothness_horizon = self.policy_config.sdn_horizons()
+        horizons = self.policy_config.sdn_horizons()
         b = _batch_size(batch)
         expected = self.noise_shape(b)
         device = next(v.device for v in batch.values() if isinstance(v, Tensor))
@@ -110,27 +129,82 @@ class SelectedDiffusionNoise:
             raise TypeError(f"SDN got unexpected keyword arguments {sorted(unknown)}")
 
         method = METHODS[sdn.method]
-        sampler = method.sampler(self.sampler, sdn, self.generator)
+        sampler = self._sampler(method)
+        observation, noises = batch, noise
         if sdn.uses_negatives:
-            negative = negative_observation(batch, sdn.corruption, image_keys)
+            observation = stack_observations(batch, negative_observation(batch, sdn.corruption, image_keys))
+            noises = torch.cat([noise, noise])
             prev = rtc_kwargs.get("prev_chunk_left_over")
             if prev is not None:
                 rtc_kwargs = {**rtc_kwargs, "prev_chunk_left_over": torch.cat([prev, prev])}
-            both = sample_candidates(sampler, stack_observations(batch, negative), torch.cat([noise, noise]),
-                                     **rtc_kwargs)
-            positives, negatives = both[:b], both[b:]
-        else:
-            positives, negatives = sample_candidates(sampler, batch, noise, **rtc_kwargs), None
-
-        horizons = (grounding_horizon, smoothness_horizon)
-        choice = method.choose(positives, negatives, sdn, horizons, self.generator)
+        round_size = sdn.adaptive_round if sdn.adaptive else noise.shape[1]
+        rounds = candidate_rounds(sampler, observation, noises, round_size, **rtc_kwargs)
         missing = batch.get(MASKS_MISSING_KEY) if sdn.uses_negatives and sdn.corruption == "mask" else None
-        if missing is not None and bool(missing.any()):
-            choice = self._without_grounding(choice, missing.to(positives.device).bool(), positives, horizons)
-        result = SDNStep(choice.chunk, positives, negatives, choice.selection, noise, time.perf_counter() - start,
-                         sdn.method)
+        positives, negatives, choice = self._choose(method, rounds, b, horizons, missing)
+        result = SDNStep(choice.chunk, positives, negatives, choice.selection, noise[:, : positives.shape[1]],
+                         time.perf_counter() - start, sdn.method, sdn.num_samples if sdn.adaptive else None)
         logger.info(result.summary())
         return result
+
+    def _choose(
+        self, method: Method, rounds: Iterator[Tensor], b: int, horizons: tuple[int, int], missing: Tensor | None
+    ) -> tuple[Tensor, Tensor | None, Choice]:
+        """Positives, negatives and ``method``'s choice over the candidates of ``rounds`` (rows: ``b`` real
+        observations, then their negatives when the method uses them): the one round of fixed N, or, with
+        adaptive N, rounds until the pick has settled (:func:`~lerobot_sdn.selection.pick_settled`)."""
+        sdn = self.policy_config.sdn
+        missing = self._environments_without_masks(missing)
+        positives = negatives = None
+        selections: list[SelectionResult] = []
+        for chunks in rounds:
+            positives = _extended(positives, chunks[:b])
+            if sdn.uses_negatives:
+                negatives = _extended(negatives, chunks[b:])
+            if sdn.adaptive and positives.shape[1] < sdn.fewest_candidates:
+                continue  # too few candidates for the selection yet
+            choice = method.choose(positives, negatives, sdn, horizons, self.generator)
+            if missing is not None:
+                choice = self._without_grounding(choice, missing.to(positives.device), positives, horizons)
+            selections.append(choice.selection)
+            if sdn.adaptive and pick_settled(selections, sdn.adaptive_patience):
+                break
+        return positives, negatives, choice
+
+    def _sampler(self, method: Method) -> CandidateSampler:
+        """``method``'s sampler; the policy's own runs compiled when ``compile_model`` asks for it."""
+        sdn = self.policy_config.sdn
+        sampler = method.sampler(self.sampler, sdn, self.generator)
+        if sampler is self.sampler:
+            return self._compiled
+        if self._compiled is not self.sampler and sdn.method not in self._eager_logged:
+            self._eager_logged.add(sdn.method)
+            logger.warning("SDN: sdn.method=%r runs eager although compile_model=true: its guided sampler also "
+                           "evaluates a perturbed branch (wng and acg through hooks on the action expert's "
+                           "layers, which a compiled graph would not see)", sdn.method)
+        return sampler
+
+    @functools.cached_property
+    def _compiled(self) -> CandidateSampler:
+        """The policy's sampler as ``compile_model`` has it run (:mod:`lerobot_sdn.compile`), decided and logged
+        at the first step."""
+        sampler, description = for_compile_model(self.sampler, self.policy_config)
+        if description is not None:
+            logger.info(description)
+        return sampler
+
+    def _environments_without_masks(self, missing: Tensor | None) -> Tensor | None:
+        """``(B,)`` bool, the environments whose object masks the masking step did not find, or ``None`` when it
+        found them all; an error for methods that cannot do without them."""
+        if missing is None or not bool(missing.any()):
+            return None
+        envs = missing.nonzero()[:, 0].tolist()
+        method = self.policy_config.sdn.method
+        if method != "sdn":
+            raise RuntimeError(f"object masks are missing for environments {envs} and sdn.method={method!r} "
+                               "cannot run without them; set --policy.sdn.masking.on_missing_object=error to stop "
+                               "at the masking step instead")
+        logger.warning("SDN: no object mask for environments %s, stage 1 skipped for them", envs)
+        return missing.bool()
 
     def _without_grounding(
         self, choice: Choice, missing: Tensor, positives: Tensor, horizons: tuple[int, int]
@@ -138,12 +212,6 @@ class SelectedDiffusionNoise:
         """The masking step found no object for the ``missing`` environments (their masks are empty, so their
         negatives say nothing): those run stage 2 alone, as ``masking.on_missing_object='smoothness_only'`` allows."""
         sdn = self.policy_config.sdn
-        if sdn.method != "sdn":
-            raise RuntimeError(f"object masks are missing for environments {missing.nonzero()[:, 0].tolist()} and "
-                               f"sdn.method={sdn.method!r} cannot run without them; set "
-                               "--policy.sdn.masking.on_missing_object=error to stop at the masking step instead")
-        logger.warning("SDN: no object mask for environments %s, stage 1 skipped for them",
-                       missing.nonzero()[:, 0].tolist())
         fallback = METHODS["sdn"].choose(positives, None, dataclasses.replace(sdn, stages="smoothness"), horizons,
                                          self.generator)
         keep, grounded = missing[:, None], choice.selection

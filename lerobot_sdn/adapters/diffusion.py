@@ -69,6 +69,10 @@ def with_history(batch: dict[str, Any], frame_ndims: dict[str, int], n_obs_steps
 class DiffusionCandidateSampler:
     """lerobot's Diffusion Policy seen as ``noise -> chunk``; the noise covers the whole predicted horizon."""
 
+    lerobot_compiled_denoiser = "DiffusionModel.unet"
+    """With ``compile_model=true`` lerobot compiles the UNet when it builds the model, and :meth:`velocity`
+    calls that module: SDN compiles nothing more (:mod:`lerobot_sdn.compile`)."""
+
     def __init__(self, policy: Any) -> None:
         self.policy = policy
 

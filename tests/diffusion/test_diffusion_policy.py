@@ -127,6 +127,21 @@ def test_ddpm_gives_both_sets_the_same_per_step_noise(tiny_diffusion):
     assert spread > 0.1  # different noises: different candidates
 
 
+def test_adaptive_rounds_replay_the_fixed_n_candidates_of_their_noises(tiny_diffusion):
+    """Diffusion Policy integrates with its own scheduler loop; in rounds of 2, each candidate is still the one
+    fixed N samples from its noise, DDPM's per-step noise included."""
+    folder = tiny_diffusion["DDPM"]
+    fixed, cfg = load(folder, *SDN4)
+    adaptive, _ = load(folder, *SDN4, "--sdn.adaptive=true", "--sdn.adaptive_round=2")
+    observation = history(frames(folder, cfg, cfg.n_obs_steps))
+    noise = torch.randn(2, 4, cfg.horizon, 14)
+    f, a = fixed.sdn_step(observation, noise), adaptive.sdn_step(observation, noise)
+    assert a.num_candidates == 4  # two rounds; knn_k=2 lets the selection run from 3 candidates, so only at 4
+    torch.testing.assert_close(a.positives, f.positives, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(a.negatives, f.negatives, atol=1e-5, rtol=1e-5)
+    assert torch.equal(a.selection.index, f.selection.index)
+
+
 @pytest.mark.parametrize("scheduler", ["DDPM", "DDIM"])
 def test_disabled_sdn_is_bit_identical_to_lerobot(tiny_diffusion, scheduler):
     folder = tiny_diffusion[scheduler]
