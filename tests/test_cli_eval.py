@@ -33,6 +33,24 @@ def test_lerobot_eval_runs_sdn_per_environment(tiny_checkpoints, tmp_path):
     assert info["overall"]["n_episodes"] == 2
 
 
+def test_lerobot_eval_runs_adaptive_sdn_and_reports_the_candidates_per_step(tiny_checkpoints, tmp_path):
+    log = run_eval(tiny_checkpoints["pi0"], tmp_path, "--eval.n_episodes=2", "--eval.batch_size=1",
+                   "--policy.sdn.enable=true", "--policy.sdn.corruption=state", "--policy.sdn.num_samples=8",
+                   "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2", "--policy.sdn.adaptive=true",
+                   "--policy.sdn.adaptive_round=2")
+    used = [int(n) for n in re.findall(r"SDN picked \[\d+\] of (\d+) \(adaptive, at most 8\)", log)]
+    # the selection needs knn_k + 1 = 3 candidates, so rounds are compared from 4 on: a stop at 6 or 8
+    assert len(used) == 4 and set(used) <= {6, 8}, log[-4000:]
+    info = json.loads((tmp_path / "eval_info.json").read_text())
+    metrics = info["per_task"][0]["metrics"]["sdn_metrics"]
+    per_episode = [e["mean_candidates"] for e in metrics["per_episode"]]
+    assert per_episode == [sum(used[:2]) / 2, sum(used[2:]) / 2]  # 2 replanning steps per episode
+    assert metrics["aggregated"]["mean_candidates"] == sum(used) / 4
+    run = info["overall"]["sdn_metrics"]["run"]
+    assert (run["adaptive"], run["num_candidates"]) == (True, 8)
+    assert "candidates per step" in log
+
+
 def test_lerobot_eval_without_sdn_runs_no_selection(tiny_checkpoints, tmp_path):
     log = run_eval(tiny_checkpoints["pi0"], tmp_path, "--eval.n_episodes=1", "--eval.batch_size=1")
     assert "SDN picked" not in log

@@ -101,6 +101,18 @@ def test_episodes_of_a_hand_rollout():
     assert aggregate([first], None)["latency"] is None
 
 
+def test_candidates_per_step_averaged_per_episode_then_over_episodes():
+    actions, done = torch.zeros(2, 6, 1), torch.zeros(2, 6, dtype=torch.bool)
+    done[0, 1:] = True  # env 0 executes 2 steps, so only the first replanning step is its own
+    replans = [ReplanRecord(0, 0.01, None, 4), ReplanRecord(2, 0.01, None, 8), ReplanRecord(4, 0.01, None, 12)]
+    first, second = episodes_from_rollout(actions, done, replans, fps=None)
+    assert (first.mean_candidates, second.mean_candidates) == (4.0, 8.0)
+    first.success = second.success = False
+    assert aggregate([first, second], None)["mean_candidates"] == 6.0
+    lerobots_sampler = episodes_from_rollout(actions, done, [ReplanRecord(0, 0.01, None)], fps=None)[0]
+    assert lerobots_sampler.mean_candidates is None
+
+
 def test_aggregate_needs_lerobots_verdict():
     with pytest.raises(ValueError, match="success"):
         aggregate(
@@ -129,6 +141,7 @@ def test_policy_records_every_replanning_step_with_its_diagnostics(pi0_with_reco
         for _ in range(cfg.n_action_steps + 1):
             policy.select_action(dict(batch))
     assert [r.step for r in recorder.replans] == [0, cfg.n_action_steps] and len(steps) == 2
+    assert [r.candidates for r in recorder.replans] == [5, 5]
     assert all(r.seconds > 0 for r in recorder.replans)
     for record, step in zip(recorder.replans, steps, strict=True):
         g, index = step.selection.grounding, step.selection.index

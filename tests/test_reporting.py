@@ -9,7 +9,7 @@ import pytest
 from compare_runs import main as compare_runs
 from test_cli_eval import run_eval
 
-from lerobot_sdn.reporting.runs import Run, TaskResult, load_run, pick_base
+from lerobot_sdn.reporting.runs import Run, TaskResult, default_label, load_run, pick_base
 from lerobot_sdn.reporting.tables import mean_success, motion_table, success_table
 
 
@@ -84,11 +84,12 @@ def test_compare_runs_refuses_ambiguous_labels(eval_folders, tmp_path):
         load_run(tmp_path)
 
 
-def run_of(label, successes, method="sdn", jerk=1.0, atv=2.0):
+def run_of(label, successes, method="sdn", jerk=1.0, atv=2.0, **run):
     tasks = [TaskResult(name, 10, wins) for name, wins in successes.items()]
     wins = sum(successes.values())
     overall = {
-        "run": {"method": method, "num_candidates": 12},
+        "run": {"method": method, "num_candidates": 12, **run},
+        "mean_candidates": 7.25 if run.get("adaptive") else 12,
         "pc_success": 100 * wins / (10 * len(tasks)),
         "pc_success_ci95": [10.0, 90.0],
         "n_episodes": 10 * len(tasks),
@@ -117,3 +118,11 @@ def test_motion_table_relative_changes():
     sdn = run_of("sdn", {"a": 5}, jerk=1.5, atv=5.0)
     row = motion_table([base, sdn], base).splitlines()[3]
     assert row == "| sdn | 12 | 50.0 [10.0, 90.0] | 10 | 1.5 | -25.0% | 5 | +25.0% | 4.0 | 9.0 |"
+
+
+def test_adaptive_runs_are_labelled_and_show_the_candidates_they_sampled():
+    base = run_of("base", {"a": 2}, method="base")
+    adaptive = run_of("sdn", {"a": 5}, adaptive=True)
+    assert default_label(adaptive.overall) == "sdn N<=12 adaptive"
+    assert default_label(run_of("sdn", {"a": 5}).overall) == "sdn N=12"  # runs from before adaptive N too
+    assert motion_table([base, adaptive], base).splitlines()[3].startswith("| sdn | 7.2 (<= 12) |")

@@ -36,6 +36,8 @@ class EpisodeMetrics:
         n_replans: chunks computed during the episode.
         latency_ms: mean ``select_action`` time of those replanning steps.
         grounding_margin, stage1_changed_rate, candidate_spread: means over the episode's replanning steps.
+        mean_candidates: candidates sampled per replanning step (per observation), over the episode's steps;
+            below ``num_samples`` only with adaptive N.
         success: lerobot's own verdict for the episode.
     """
 
@@ -49,6 +51,7 @@ class EpisodeMetrics:
     grounding_margin: float | None = None
     stage1_changed_rate: float | None = None
     candidate_spread: float | None = None
+    mean_candidates: float | None = None
     success: bool | None = None
 
 
@@ -91,6 +94,7 @@ def episodes_from_rollout(
 def _add_replans(episode: EpisodeMetrics, replans: list[ReplanRecord], env: int) -> None:
     episode.n_replans = len(replans)
     episode.latency_ms = mean_of([r.seconds * 1000 for r in replans])
+    episode.mean_candidates = mean_of([r.candidates for r in replans])
     chosen = [r.diagnostics for r in replans if r.diagnostics is not None]
     episode.grounding_margin = mean_of([d.grounding_margin[env] for d in chosen])
     episode.stage1_changed_rate = mean_of([d.stage1_changed[env] for d in chosen])
@@ -105,6 +109,7 @@ MEANS = (
     "grounding_margin",
     "stage1_changed_rate",
     "candidate_spread",
+    "mean_candidates",
 )
 """Episode fields whose aggregate is the mean over the episodes that define them."""
 
@@ -156,4 +161,6 @@ def format_summary(name: str, summary: dict[str, Any]) -> str:
         parts.append(f"stage 1 changed the pick {100 * summary['stage1_changed_rate']:.0f}%")
     if summary["candidate_spread"] is not None:
         parts.append(f"candidate spread {summary['candidate_spread']:.4g}")
+    if summary["mean_candidates"] is not None:
+        parts.append(f"{summary['mean_candidates']:.3g} candidates per step")
     return f"lerobot_sdn metrics [{name}]: " + " | ".join(parts)

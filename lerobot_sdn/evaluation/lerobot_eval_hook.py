@@ -60,6 +60,7 @@ def run_description(policy: Any) -> dict[str, Any]:
         "policy_type": config.type,
         "method": sdn.method if enabled else "base",
         "num_candidates": sdn.num_candidates if enabled else 1,
+        "adaptive": enabled and sdn.adaptive,  # then num_candidates is the most a step samples
         "n_action_steps": config.n_action_steps,
     }
 

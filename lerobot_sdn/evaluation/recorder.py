@@ -44,11 +44,14 @@ class ReplanRecord:
         step: index of the call within the rollout (= the environment step it acted on).
         seconds: wall time of the call (the whole ``select_action``, GPU work included).
         diagnostics: how the chunk was chosen, ``None`` when lerobot's own sampler ran (SDN disabled).
+        candidates: candidates the step sampled per environment and observation (fewer than ``num_samples``
+            when adaptive N stopped early), ``None`` when lerobot's own sampler ran.
     """
 
     step: int
     seconds: float
     diagnostics: StepDiagnostics | None
+    candidates: int | None = None
 
 
 @dataclass
@@ -115,7 +118,8 @@ class ReplanRecorder:
         if replanned:
             step = policy.last_sdn_step if policy.sdn_enabled else None
             diagnostics = None if step is None else step_diagnostics(step, policy.config)
-            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics))
+            candidates = None if step is None else step.num_candidates
+            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics, candidates))
             if step is not None and self.fan is None:
                 self.fan = _fan_of(step, self.calls)
         self.calls += 1

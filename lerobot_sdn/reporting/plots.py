@@ -69,13 +69,16 @@ def plot_motion(runs: Sequence[Run], path: Path) -> Path:
 
 
 def plot_latency_vs_n(runs: Sequence[Run], path: Path) -> Path:
-    """Median latency per replanning step against the candidates per step, one line per method; the bar
-    reaches the 95th percentile."""
-    by_method: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
+    """Median latency per replanning step against the candidates per step, one line per method (adaptive N a
+    line of its own, at the mean candidates it sampled); the bar reaches the 95th percentile."""
+    by_method: dict[str, list[tuple[float, float, float]]] = defaultdict(list)
     for run in runs:
         latency = run.overall["latency"]
         if latency and latency["n"]:
-            by_method[run.method].append((run.num_candidates, latency["p50_ms"], latency["p95_ms"]))
+            method, n = run.method, run.num_candidates
+            if run.adaptive:
+                method, n = f"{method} adaptive", run.overall["mean_candidates"]
+            by_method[method].append((n, latency["p50_ms"], latency["p95_ms"]))
     figure, axis = plt.subplots(figsize=(5, 3.5))
     for method, points in sorted(by_method.items()):
         points.sort()

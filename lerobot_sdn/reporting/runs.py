@@ -56,12 +56,27 @@ class Run:
 
     @property
     def num_candidates(self) -> int:
+        """Candidates per step; with adaptive N the most a step samples (see :attr:`candidates`)."""
         return self.overall["run"]["num_candidates"]
+
+    @property
+    def adaptive(self) -> bool:
+        return self.overall["run"].get("adaptive", False)  # runs from before adaptive N have no key
+
+    @property
+    def candidates(self) -> str:
+        """``12``, or for adaptive N the mean sampled per step and the most: ``7.3 (<= 12)``."""
+        if not self.adaptive:
+            return str(self.num_candidates)
+        return f"{self.overall['mean_candidates']:.1f} (<= {self.num_candidates})"
 
 
 def default_label(overall: dict[str, Any]) -> str:
-    """``base``, ``cfg``, ... and ``sdn N=12`` for the methods that sample several candidates."""
+    """``base``, ``cfg``, ... and ``sdn N=12`` for the methods that sample several candidates (``sdn N<=12
+    adaptive`` with adaptive N)."""
     run = overall["run"]
+    if run.get("adaptive", False):
+        return f"{run['method']} N<={run['num_candidates']} adaptive"
     return run["method"] if run["num_candidates"] == 1 else f"{run['method']} N={run['num_candidates']}"
 
 

@@ -68,7 +68,7 @@ def motion_table(runs: Sequence[Run], base: Run) -> str:
         rows.append(
             [
                 run.label,
-                str(run.num_candidates),
+                run.candidates,
                 f"{_num(o['pc_success'], '.1f')} [{low:.1f}, {high:.1f}]",
                 str(o["n_episodes"]),
                 _num(o["jerk_rms_per_s3"], ".4g"),
