@@ -16,6 +16,11 @@ UNet widths 128/256/512, horizon 64, 10 DDIM steps). Per N it times:
 It prints SDN / floor (target <= 1.15) and the naive-loop ratio naive / SDN next to its ideal value
 2N(P + E1) / (2P + E2N). Times are medians of ``--repeats`` runs after one warm-up, with one intra-op thread by
 default. N = 1 has no selection (grounding needs two candidates), so its SDN row times the sampling alone.
+
+``--compile`` instead builds the same model twice, as lerobot builds it with ``--policy.compile_model=false``
+and ``=true`` (``--compile-mode``, lerobot's ``compile_mode``), and prints per N (>= 2) one ``compiled`` row:
+the eager and the compiled SDN step on the same noises in the same process, their ratio, the compile time (the
+first compiled step minus an eager one) and the largest difference between their candidates.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import argparse
 import statistics
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -34,8 +40,9 @@ sys.path.insert(0, str(ROOT / "scripts" / "offline_tiny"))
 import lerobot_tiny_hooks as hooks  # noqa: E402
 
 
-def mid_sized_pi0(width: int, depth: int):
-    """A random PI0 with a ``width``-wide, ``depth``-deep PaliGemma LM and a half-width action expert."""
+def mid_sized_pi0(width: int, depth: int, device: str = "cpu", **settings):
+    """A random PI0 with a ``width``-wide, ``depth``-deep PaliGemma LM and a half-width action expert;
+    ``settings`` are further ``PI0Config`` fields."""
     head_dim = width // 8
     hooks.TINY_GEMMA[hooks.TINY_VLM_VARIANT].update(width=width, depth=depth, mlp_dim=4 * width, head_dim=head_dim)
     hooks.TINY_GEMMA[hooks.TINY_EXPERT_VARIANT].update(width=width // 2, depth=depth, mlp_dim=2 * width,
@@ -49,11 +56,11 @@ def mid_sized_pi0(width: int, depth: int):
     from lerobot_sdn.policies.pi0.modeling_pi0 import PI0Policy
 
     cfg = PI0Config(
-        paligemma_variant=hooks.TINY_VLM_VARIANT, action_expert_variant=hooks.TINY_EXPERT_VARIANT, device="cpu",
+        paligemma_variant=hooks.TINY_VLM_VARIANT, action_expert_variant=hooks.TINY_EXPERT_VARIANT, device=device,
         chunk_size=50, n_action_steps=10, num_inference_steps=10,
         input_features={"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 224, 224)),
                         "observation.state": PolicyFeature(FeatureType.STATE, (14,))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (14,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (14,))}, **settings,
     )
     torch.manual_seed(0)
     return PI0Policy(cfg).eval()
@@ -68,8 +75,9 @@ def pi0_observation(tokens: int = 48):
             "observation.sdn_masks.top": mask}
 
 
-def mid_sized_diffusion(width: int, depth: int):
-    """A random Diffusion Policy whose UNet has ``depth`` resolutions, ``width`` wide at the first."""
+def mid_sized_diffusion(width: int, depth: int, device: str = "cpu", **settings):
+    """A random Diffusion Policy whose UNet has ``depth`` resolutions, ``width`` wide at the first; ``settings``
+    are further ``DiffusionConfig`` fields."""
     import lerobot_sdn  # noqa: F401
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot_sdn.policies.diffusion.configuration_diffusion import DiffusionConfig
@@ -79,12 +87,13 @@ def mid_sized_diffusion(width: int, depth: int):
         input_features={"observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 240, 320)),
                         "observation.state": PolicyFeature(FeatureType.STATE, (14,))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (14,))},
-        device="cpu", pretrained_backbone_weights=None, use_group_norm=True, crop_shape=(128, 160),
+        device=device, pretrained_backbone_weights=None, use_group_norm=True, crop_shape=(128, 160),
         crop_is_random=False, n_obs_steps=2, horizon=64, n_action_steps=32,
         down_dims=tuple(width * 2**i for i in range(depth)), noise_scheduler_type="DDIM", num_inference_steps=10,
+        **settings,
     )
     torch.manual_seed(0)
-    return DiffusionPolicy(cfg).eval()
+    return DiffusionPolicy(cfg).to(cfg.device).eval()
 
 
 def diffusion_observation():
@@ -98,14 +107,43 @@ FAMILIES = {"pi0": (mid_sized_pi0, pi0_observation), "diffusion": (mid_sized_dif
 """``--policy`` -> (model builder, one observation with its object mask)."""
 
 
+def enable_sdn(sdn, n: int) -> None:
+    """SDN on with ``n`` candidates, k and M cut to what ``n`` allows."""
+    sdn.enable, sdn.num_samples = True, n
+    sdn.knn_k, sdn.top_m = min(sdn.knn_k, n - 1), min(3, n)
+
+
+def timed(fn) -> float:
+    """Seconds of one call, to the end of its GPU work."""
+    start = time.perf_counter()
+    fn()
+    if torch.cuda.is_available():
+        torch.cuda.synchronize()
+    return time.perf_counter() - start
+
+
 def median_seconds(fn, repeats: int) -> float:
     fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return statistics.median(timed(fn) for _ in range(repeats))
+
+
+def compile_rows(build, width: int, depth: int, batch, samples: list[int], args) -> None:
+    """The ``compiled`` rows: one model built eager and one built with ``compile_model=true``, same weights."""
+    eager = build(width, depth, device=args.device)
+    compiled = build(width, depth, device=args.device, compile_model=True, compile_mode=args.compile_mode)
+    sampler = eager.sdn_runner.sampler
+    print(f"{'':8} | {'N':>3} | {'eager ms':>8} | {'compiled ms':>11} | {'eager/compiled':>14} | "
+          f"{'compile s':>9} | max |candidate difference|")
+    for n in samples:
+        for policy in (eager, compiled):
+            enable_sdn(policy.config.sdn, n)
+        noise = torch.randn(1, n, sampler.chunk_size, sampler.noise_dim, device=args.device)
+        first = timed(partial(compiled.sdn_step, batch, noise))
+        eager_ms = median_seconds(partial(eager.sdn_step, batch, noise), args.repeats)
+        compiled_ms = median_seconds(partial(compiled.sdn_step, batch, noise), args.repeats)
+        difference = (compiled.last_sdn_step.positives - eager.last_sdn_step.positives).abs().max().item()
+        print(f"compiled | {n:>3} | {eager_ms * 1000:8.0f} | {compiled_ms * 1000:11.0f} | "
+              f"{eager_ms / compiled_ms:14.2f} | {first - eager_ms:9.1f} | {difference:.2e}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,6 +159,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--naive-max-n", type=int, default=24, help="skip the naive loop above this N")
+    parser.add_argument("--compile", action="store_true",
+                        help="compare the SDN step compiled (compile_model=true) with the eager one instead")
+    parser.add_argument("--compile-mode", default="default",
+                        help="lerobot's compile_mode for --compile (lerobot's default for pi0 is max-autotune, "
+                             "for diffusion reduce-overhead; both autotune or capture CUDA graphs on a GPU)")
+    parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
 
@@ -133,10 +177,17 @@ def main(argv: list[str] | None = None) -> int:
     build, observation = FAMILIES[args.policy]
     defaults = {"pi0": (256, 4), "diffusion": (128, 3)}[args.policy]
     width, depth = args.width or defaults[0], args.depth or defaults[1]
-    policy = build(width, depth)
+    batch = {key: value.to(args.device) if isinstance(value, torch.Tensor) else value
+             for key, value in observation().items()}
+    if args.compile:
+        print(f"{args.policy} (width {width}, depth {depth}) on {args.device}, compile_mode={args.compile_mode!r}, "
+              f"{args.threads} thread(s)")
+        with torch.no_grad():
+            compile_rows(build, width, depth, batch, [n for n in args.samples if n >= 2], args)
+        return 0
+    policy = build(width, depth, device=args.device)
     sampler = policy.sdn_runner.sampler
     cfg = policy.config
-    batch = observation()
     negative = negative_observation(batch, "mask", ["observation.images.top"])
     pair = stack_observations(batch, negative)
     params = sum(p.numel() for p in policy.parameters()) / 1e6
@@ -144,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
           f"chunk, {sampler.num_steps} denoising steps, {args.threads} thread(s)")
 
     def noise(rows: int, n: int):
-        return torch.randn(rows, n, sampler.chunk_size, sampler.noise_dim)
+        return torch.randn(rows, n, sampler.chunk_size, sampler.noise_dim, device=args.device)
 
     def integrate(prefix, x):
         if isinstance(sampler, SelfIntegratingSampler):
@@ -178,8 +229,7 @@ def main(argv: list[str] | None = None) -> int:
             euler_2n = euler_seconds(pair, 2 * n)
             floor = prefix_2 + euler_2n
             if n >= 2:
-                cfg.sdn.enable, cfg.sdn.num_samples = True, n
-                cfg.sdn.knn_k, cfg.sdn.top_m = min(cfg.sdn.knn_k, n - 1), min(3, n)
+                enable_sdn(cfg.sdn, n)
                 sdn = median_seconds(lambda: policy.sdn_step(batch), args.repeats)
                 cfg.sdn.enable = False
             else:
