@@ -199,3 +199,15 @@ def test_pick_settled_by_hand():
     assert not pick_settled(two)
     with pytest.raises(ValueError, match="patience"):
         pick_settled([a, a], patience=0)
+
+
+def test_pick_settled_on_constructed_candidates_in_rounds_of_one():
+    # a[t] = c t^3 / 6 has third difference c: candidate i's JerkRMS is jerks[i]; the smoothest comes last
+    t = torch.arange(5, dtype=torch.float32)
+    jerks = [3.0, 1.0, 2.0, 0.5]
+    candidates = torch.stack([c * t**3 / 6 for c in jerks])[None, :, :, None]  # (1, 4, 5, 1)
+    rounds = [select(candidates[:, :n], None, stages="smoothness") for n in range(1, 5)]
+    assert [r.index.item() for r in rounds] == [0, 1, 1, 3]
+    assert not pick_settled(rounds[:2])  # the second candidate took over
+    assert pick_settled(rounds[:3])  # the third left the pick alone: patience 1 stops at 3 candidates...
+    assert not pick_settled(rounds[:3], patience=2) and not pick_settled(rounds, patience=2)  # ...2 does not
