@@ -45,12 +45,15 @@ class ReplanRecord:
         step: index of the call within the rollout (= the environment step it acted on).
         seconds: wall time of the call (the whole ``select_action``, GPU work included).
         diagnostics: how the chunk was chosen, ``None`` when lerobot's own sampler ran (SDN disabled).
+        candidates: candidates the step sampled per environment and observation (fewer than ``num_samples``
+            when adaptive N stopped early), ``None`` when lerobot's own sampler ran.
         sdn_step: the step itself, kept when the policy's ``sdn.record_candidates`` is set.
     """
 
     step: int
     seconds: float
     diagnostics: StepDiagnostics | None
+    candidates: int | None = None
     sdn_step: SDNStep | None = None
 
 
@@ -123,8 +126,9 @@ class ReplanRecorder:
         step, self._step = self._step, None
         if replanned:
             diagnostics = None if step is None else step_diagnostics(step, policy.config)
+            candidates = None if step is None else step.num_candidates
             kept = step if step is not None and policy.config.sdn.record_candidates else None
-            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics, kept))
+            self.replans.append(ReplanRecord(self.calls, seconds, diagnostics, candidates, kept))
             if step is not None and self.fan is None:
                 self.fan = _fan_of(step, self.calls)
         self.calls += 1
