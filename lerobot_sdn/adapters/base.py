@@ -91,6 +91,12 @@ class SelfIntegratingSampler(Protocol):
         """Denoised chunks ``(rows, chunk_size, noise_dim)`` from noise of that shape, one per prefix row."""
 
 
+def refuse_rtc(family: str, *rtc_arguments: object) -> None:
+    """Raise when real-time chunking reached a :class:`SelfIntegratingSampler` whose ``family`` has no RTC."""
+    if any(argument is not None for argument in rtc_arguments):
+        raise ValueError(f"real-time chunking: lerobot's {family} has no RTC; run it with --inference.type=sync")
+
+
 class LeRobotFlowMatchingSampler:
     """What lerobot's PI0, PI05 and SmolVLA samplers share: chunk geometry, ``denoise_step``, RTC hooks.
 

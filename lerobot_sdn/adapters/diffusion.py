@@ -29,7 +29,7 @@ import torch
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
-from lerobot_sdn.adapters.base import Prefix
+from lerobot_sdn.adapters.base import Prefix, refuse_rtc
 
 
 def step_noise_seed(initial_noise: Tensor) -> int:
@@ -121,9 +121,7 @@ class DiffusionCandidateSampler:
         prev_chunk_left_over: Tensor | None,
         execution_horizon: int | None,
     ) -> Tensor:
-        if inference_delay is not None or prev_chunk_left_over is not None or execution_horizon is not None:
-            raise ValueError("real-time chunking: lerobot's Diffusion Policy has no RTC; run it with "
-                             "--inference.type=sync")
+        refuse_rtc("Diffusion Policy", inference_delay, prev_chunk_left_over, execution_horizon)
         scheduler = self.model.noise_scheduler
         scheduler.set_timesteps(self.num_steps)
         sample = noise.to(device=prefix.tensors["global_cond"].device, dtype=prefix.tensors["global_cond"].dtype)

@@ -24,7 +24,7 @@ import torch
 from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
 from torch import Tensor
 
-from lerobot_sdn.adapters.base import Prefix
+from lerobot_sdn.adapters.base import Prefix, refuse_rtc
 
 
 def hidden_tokens_as_padding(batch: dict[str, Any], pad_token_id: int) -> dict[str, Any]:
@@ -96,9 +96,7 @@ class XVLACandidateSampler:
         prev_chunk_left_over: Tensor | None,
         execution_horizon: int | None,
     ) -> Tensor:
-        if inference_delay is not None or prev_chunk_left_over is not None or execution_horizon is not None:
-            raise ValueError("real-time chunking: lerobot's X-VLA has no RTC; run it with "
-                             "--inference.type=sync")
+        refuse_rtc("X-VLA", inference_delay, prev_chunk_left_over, execution_horizon)
         proprio = prefix.tensors["proprio"]
         x1 = noise.to(device=proprio.device, dtype=proprio.dtype)
         chunk = torch.zeros_like(x1)
