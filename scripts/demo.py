@@ -27,6 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TRAINED = ROOT / "docs" / "closed_loop_results" / "dp_tc200" / "checkpoint"
 """The committed Diffusion Policy (see docs/closed_loop.md)."""
+TRAINED_TASK = "AlohaTransferCube-v0"
+"""The task its demonstrations show (lerobot's ALOHA envs default to AlohaInsertion-v0)."""
 
 IMAGE_KEY = "observation.images.top"
 
@@ -77,46 +79,18 @@ def report(name: str, log: str, info: dict, seed: int) -> None:
     print(f"  episode videos: {info['overall']['video_paths'][:1] or '-'}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", help="checkpoint folder or hub id (default: the committed Diffusion Policy)")
-    parser.add_argument("--tiny", action="store_true", help="run a tiny random PI0 built offline instead")
-    parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "demo", help="output folder")
-    parser.add_argument("--episodes", type=int, default=3, help="episodes per run (seeds --seed, --seed + 1, ...)")
-    parser.add_argument("--seed", type=int, default=7000, help="first episode seed (unused by the experiments)")
-    parser.add_argument("--env-type", default=None,
-                        help="lerobot env type (default: aloha_fast_sdn, which renders the object masks; --tiny: "
-                             "aloha)")
-    parser.add_argument("--episode-length", type=int, default=None, help="steps per episode (default 400; "
-                        "--tiny: 20)")
-    parser.add_argument("--corruption", default=None, choices=["mask", "text", "state"],
-                        help="negative observation (default: mask with simulator masks; --tiny: state)")
-    parser.add_argument("extra", nargs="*", help="more lerobot-eval flags, after --")
-    args = parser.parse_args(argv)
-
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "OMP_NUM_THREADS": "1",
-           "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
-    if args.tiny:
-        sys.path.insert(0, str(ROOT / "scripts"))
-        from tiny_checkpoints import build_tiny_checkpoint
-
-        policy = str(build_tiny_checkpoint("pi0", args.out / "tiny_pi0"))
-        env["PYTHONPATH"] = str(ROOT / "scripts" / "offline_tiny")  # the test-only tiny-model hooks
-        print(f"built a tiny random PI0 at {policy} (random weights: expect 0% success)")
-        defaults = {"env_type": "aloha", "episode_length": 20, "corruption": "state", "episodes": 1}
-    else:
-        policy = args.policy or str(TRAINED)
-        if args.policy is None and not TRAINED.is_dir():
-            raise SystemExit(f"{TRAINED} is missing: this checkout lacks the committed checkpoint; run with --tiny "
-                             "or --policy DIR")
-        defaults = {"env_type": "aloha_fast_sdn", "episode_length": 400, "corruption": "mask",
-                    "episodes": args.episodes}
+def lerobot_eval_runs(args: argparse.Namespace, policy: str, defaults: dict) -> dict[str, list[str]]:
+    """lerobot-eval flags of the two runs, the policy alone and with SDN: the command-line choices, else
+    ``defaults``; a local checkpoint's camera size."""
     env_type = args.env_type or defaults["env_type"]
     corruption = args.corruption or defaults["corruption"]
     shared = [f"--policy.path={policy}", "--policy.device=cpu", f"--env.type={env_type}",
               f"--env.episode_length={args.episode_length or defaults['episode_length']}",
               f"--eval.n_episodes={defaults['episodes']}", "--eval.batch_size=1", "--eval.use_async_envs=false",
               f"--seed={args.seed}"]
+    task = args.task or defaults["task"]
+    if task is not None:
+        shared.append(f"--env.task={task}")
     size = None if args.tiny else camera_size(Path(policy))
     if size is not None:
         shared += [f"--env.observation_height={size[0]}", f"--env.observation_width={size[1]}"]
@@ -126,8 +100,55 @@ def main(argv: list[str] | None = None) -> int:
     if corruption == "mask" and env_type.endswith("_sdn"):
         sdn += ["--policy.sdn.masking.source=simulator",
                 f"--policy.sdn.masking.debug_dir={args.out / 'masked_views'}"]
+    return {"lerobot's policy": shared, "with SDN": [*shared, *sdn]}
 
-    runs = {"lerobot's policy": shared, "with SDN": [*shared, *sdn]}
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--policy", help="checkpoint folder or hub id (default: the committed Diffusion Policy)")
+    parser.add_argument("--tiny", action="store_true", help="run a tiny random PI0 built offline instead")
+    parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "demo", help="output folder")
+    parser.add_argument("--episodes", type=int, default=3, help="episodes per run (seeds --seed, --seed + 1, ...)")
+    parser.add_argument("--seed", type=int, default=7000, help="first episode seed (unused by the experiments)")
+    parser.add_argument("--env-type", default=None,
+                        help="lerobot env type (default: aloha_fast_sdn, which renders the object masks; --tiny: "
+                             "aloha)")
+    parser.add_argument("--task", default=None,
+                        help="gym-aloha task, --env.task (default: AlohaTransferCube-v0, the committed policy's task; "
+                             "--tiny and --policy: the env's default)")
+    parser.add_argument("--episode-length", type=int, default=None, help="steps per episode (default 400; "
+                        "--tiny: 20)")
+    parser.add_argument("--corruption", default=None, choices=["mask", "text", "state"],
+                        help="negative observation (default: mask with simulator masks; --tiny: state)")
+    parser.add_argument("extra", nargs="*", help="more lerobot-eval flags, after --")
+    return parser.parse_args(argv)
+
+
+def trained_defaults(args: argparse.Namespace) -> dict:
+    """Defaults of a run of the committed checkpoint or of ``--policy``."""
+    return {"env_type": "aloha_fast_sdn", "episode_length": 400, "corruption": "mask", "episodes": args.episodes,
+            "task": None if args.policy else TRAINED_TASK}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "OMP_NUM_THREADS": "1",
+           "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    if args.tiny:
+        sys.path.insert(0, str(ROOT / "scripts"))
+        from tiny_checkpoints import build_tiny_checkpoint
+
+        policy = str(build_tiny_checkpoint("pi0", args.out / "tiny_pi0"))
+        env["PYTHONPATH"] = str(ROOT / "scripts" / "offline_tiny")  # the test-only tiny-model hooks
+        print(f"built a tiny random PI0 at {policy} (random weights: expect 0% success)")
+        defaults = {"env_type": "aloha", "episode_length": 20, "corruption": "state", "episodes": 1, "task": None}
+    else:
+        policy = args.policy or str(TRAINED)
+        if args.policy is None and not TRAINED.is_dir():
+            raise SystemExit(f"{TRAINED} is missing: this checkout lacks the committed checkpoint; run with --tiny "
+                             "or --policy DIR")
+        defaults = trained_defaults(args)
+    runs = lerobot_eval_runs(args, policy, defaults)
     results = {}
     for (name, flags), folder in zip(runs.items(), ("base", "sdn")):
         results[name] = lerobot_eval([*flags, *args.extra], args.out / folder, env)
