@@ -25,6 +25,7 @@ from lerobot_sdn.baselines.guidance import (
 )
 from lerobot_sdn.baselines.pcd import contrast_decode
 from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.selection import SelectionResult, select
 
 
@@ -166,8 +167,8 @@ class Guidance:
     ) -> CandidateSampler:
         if isinstance(base, SelfIntegratingSampler):
             # the guided velocity would be integrated by lerobot's Euler loop, not the model's own
-            raise ValueError(f"sdn.method={self.name!r} guides lerobot's Euler integrator, and "
-                             f"{type(base).__name__} integrates with its own loop; use sdn, pcd or best_of_n_random")
+            raise SDNConfigError("sdn.method", f"{self.name!r} guides lerobot's Euler integrator, and "
+                                 f"{type(base).__name__} integrates with its own loop", "use sdn, pcd or best_of_n_random")
         return GuidedSampler(base, self.branch(base, sdn, generator), getattr(sdn, self.name).weight)
 
     def choose(

@@ -92,6 +92,10 @@ class SelectedDiffusionNoise:
         self.generator = None if sdn is None or sdn.seed is None else torch.Generator().manual_seed(sdn.seed)
         self._eager_logged: set[str] = set()
         """Methods already logged as running eager under ``compile_model`` (logged once each)."""
+        if sdn is not None and sdn.enable:
+            # a method the model cannot run (guidance layers it lacks, a loop it cannot guide) is a setting
+            # error now, when the policy is built, not at the first step of the first episode
+            METHODS[sdn.method].sampler(sampler, sdn, self.generator)
 
     def noise_shape(self, batch_size: int) -> tuple[int, int, int, int]:
         """Shape of the candidate noises for ``batch_size`` environments."""

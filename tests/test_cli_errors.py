@@ -107,6 +107,9 @@ def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
          ["lerobot-sdn-rollout", "--policy.type=pi0", "--policy.sdn.method=cfg", *rollout]),
         ("lerobot-sdn-policy-server", "lerobot_sdn.serving.policy_server:cli",
          ["lerobot-sdn-policy-server", "--port=1", "--sdn.num_samples=4", "--sdn.knn_k=9"]),
+        ("layers the model lacks", "lerobot.scripts.lerobot_eval:main",  # known once the policy is built
+         ["lerobot-eval", "--env.type=aloha", f"--policy.path={tiny_checkpoints['pi0']}", "--policy.sdn.enable=true",
+          "--policy.sdn.method=acg", "--policy.sdn.acg.layers=[1,40]"]),
         ("port in use", "lerobot_sdn.serving.policy_server:cli",
          ["lerobot-sdn-policy-server", "--host=127.0.0.1", "--sdn.enable=true"]),
     ]
@@ -120,6 +123,7 @@ def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
         "lerobot-rollout": ("sdn: ", "knn", str(unknown_key / SDN_CONFIG_NAME)),
         "lerobot-sdn-rollout": ("sdn.method", "'cfg'", "add --policy.sdn.enable=true"),
         "lerobot-sdn-policy-server": ("sdn.knn_k", "[1, 3]", "got 9"),
+        "layers the model lacks": ("sdn.acg.layers", "2 layers (0..1)", "got [1, 40]", "--policy.sdn.acg.layers"),
         "port in use": ("port", f"127.0.0.1:{results['port in use'].get('port')}", "in use",
                         "another --port"),
     }

@@ -24,6 +24,7 @@ from torch import Tensor, nn
 from lerobot_sdn.adapters.base import CandidateSampler, Prefix, WrappedSampler, draw_noise
 from lerobot_sdn.adapters.paligemma import PaliGemmaCandidateSampler, PI05CandidateSampler
 from lerobot_sdn.corruption import hide_instruction
+from lerobot_sdn.errors import SDNConfigError
 
 _CONDITIONAL = "conditional/"
 _PERTURBED = "perturbed/"
@@ -79,19 +80,19 @@ def action_expert_layers(sampler: CandidateSampler, method: str) -> nn.ModuleLis
     """Decoder layers of the policy's action expert, for branches that hook into them."""
     if isinstance(sampler, PaliGemmaCandidateSampler):
         return sampler.policy.model.paligemma_with_expert.gemma_expert.model.layers
-    raise ValueError(
-        f"sdn.method={method!r} hooks into the action expert's decoder layers, which only the "
-        f"PaliGemma policies (pi0, pi05) run as modules; {type(sampler).__name__} computes its layers "
-        "inline. Use sdn.method=sdn|cfg|pcd|best_of_n_random for this policy."
+    raise SDNConfigError(
+        "sdn.method", f"{method!r} hooks into the action expert's decoder layers, which only the PaliGemma "
+        f"policies (pi0, pi05) run as modules; {type(sampler).__name__} computes its layers inline",
+        "use sdn, cfg, pcd or best_of_n_random for this policy"
     )
 
 
 def _chosen_layers(sampler: CandidateSampler, method: str, indices: list[int]) -> list[nn.Module]:
     layers = action_expert_layers(sampler, method)
     if max(indices) >= len(layers):
-        raise ValueError(
-            f"sdn.{method}.layers={indices}: the action expert has {len(layers)} layers "
-            f"(0..{len(layers) - 1})"
+        raise SDNConfigError(
+            f"sdn.{method}.layers", f"the action expert has {len(layers)} layers (0..{len(layers) - 1}), got "
+            f"{indices}", f"choose layers in 0..{len(layers) - 1} with --policy.sdn.{method}.layers=[...]"
         )
     return [layers[i] for i in indices]
 
@@ -111,9 +112,9 @@ class UnconditionalBranch:
 
     def __init__(self, sampler: CandidateSampler) -> None:
         if isinstance(sampler, PI05CandidateSampler):
-            raise ValueError(  # noqa: TRY004 (a setting the policy does not support)
-                "sdn.method='cfg' is not available for pi05: its prompt carries the discretised "
-                "state, so hiding the instruction tokens would hide the state too"
+            raise SDNConfigError(
+                "sdn.method", "'cfg' is not available for pi05: its prompt carries the discretised state, so "
+                "hiding the instruction tokens would hide the state too", "use sdn, wng, acg, pcd or best_of_n_random"
             )
 
     def observation(self, batch: dict[str, Any]) -> dict[str, Any]:

@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/: reuse th
 from test_policies import load, observation, vanilla_class
 
 from lerobot_sdn.corruption import hide_instruction
+from lerobot_sdn.errors import SDNConfigError
 
 WEIGHT = 1.5
 SEED = 5
@@ -136,14 +137,16 @@ def test_weight_zero_reproduces_the_plain_sampler_exactly(tiny_checkpoints, poli
         ("pi05", "cfg", "not available for pi05"),
         ("smolvla", "wng", "decoder layers"),
         ("smolvla", "acg", "decoder layers"),
-        ("pi0", "acg", r"sdn.acg.layers=\[7, 9, 11\]: the action expert has 2 layers"),
+        ("pi0", "acg", r"sdn.acg.layers: the action expert has 2 layers \(0..1\), got \[7, 9, 11\]"),
+        ("pi0", "wng", r"sdn.wng.layers: the action expert has 2 layers \(0..1\), got \[7, 9, 11\]"),
     ],
 )
-def test_unavailable_guidance_is_a_clear_error(tiny_checkpoints, policy_type, method, message):
+def test_unavailable_guidance_is_a_setting_error_when_the_policy_is_built(tiny_checkpoints, policy_type, method,
+                                                                          message):
     folder = tiny_checkpoints[policy_type]
-    policy, cfg = load(folder, "--sdn.enable=true", f"--sdn.method={method}")
-    with pytest.raises(ValueError, match=message), torch.no_grad():
-        policy.predict_action_chunk(observation(folder, cfg))
+    with pytest.raises(SDNConfigError, match=message) as caught:
+        load(folder, "--sdn.enable=true", f"--sdn.method={method}")
+    assert "\n" not in str(caught.value) and caught.value.fix
 
 
 def test_guidance_samples_one_candidate_per_environment(tiny_checkpoints):
