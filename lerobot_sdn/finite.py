@@ -33,12 +33,13 @@ def check_observation(batch: dict[str, Any]) -> None:
                              "the policy")
 
 
-def check_candidates(name: str, candidates: Tensor) -> None:
-    """Raise :class:`NonFiniteError` if the ``(B, N, L, D)`` ``candidates`` hold NaN or inf."""
-    bad = (~candidates.isfinite()).flatten(2).any(dim=2)  # (B, N)
+def check_candidates(name: str, candidates: Tensor, first: int = 0) -> None:
+    """Raise :class:`NonFiniteError` if the ``(B, n, L, D)`` ``candidates`` hold NaN or inf; they are the
+    step's candidates ``first`` to ``first + n - 1`` (a round of adaptive N starts past 0)."""
+    bad = (~candidates.isfinite()).flatten(2).any(dim=2)  # (B, n)
     if bad.any():
         envs = bad.any(dim=1).nonzero().flatten().tolist()
-        where = {env: bad[env].nonzero().flatten().tolist() for env in envs}
+        where = {env: (bad[env].nonzero().flatten() + first).tolist() for env in envs}
         raise NonFiniteError(f"SDN: candidates sampled from the {name} observation hold NaN or inf "
                              f"(environment: candidates {where}) although the observation is finite; the "
                              "policy's sampler diverged (check its weights and dtype), nothing can be ranked")

@@ -164,11 +164,12 @@ class SelectedDiffusionNoise:
         positives = negatives = None
         selections: list[SelectionResult] = []
         for chunks in rounds:
+            first = 0 if positives is None else positives.shape[1]
+            check_candidates("real", chunks[:b], first)
             positives = _extended(positives, chunks[:b])
-            check_candidates("real", positives)
             if sdn.uses_negatives:
+                check_candidates("negative", chunks[b:], first)
                 negatives = _extended(negatives, chunks[b:])
-                check_candidates("negative", negatives)
             if sdn.adaptive and positives.shape[1] < sdn.fewest_candidates:
                 continue  # too few candidates for the selection yet
             choice = method.choose(positives, negatives, sdn, horizons, self.generator)
@@ -213,7 +214,7 @@ class SelectedDiffusionNoise:
                                "cannot run without them; set --policy.sdn.masking.on_missing_object=error to stop "
                                "at the masking step instead")
         logger.warning("SDN: no object mask for environments %s, stage 1 skipped for them", envs)
-        return missing.bool()
+        return missing
 
     def _without_grounding(
         self, choice: Choice, missing: Tensor, positives: Tensor, horizons: tuple[int, int]

@@ -40,6 +40,16 @@ def test_non_finite_candidates_are_never_ranked(tiny_checkpoints, pi0):
     assert policy.last_sdn_step is None
 
 
+def test_a_later_round_names_its_candidates_by_their_place_in_the_step():
+    from lerobot_sdn.finite import check_candidates
+
+    chunks = torch.zeros(2, 4, 3, 2)
+    chunks[1, 2, 0, 1] = float("inf")  # environment 1, the third candidate of a round that starts at 8
+    check_candidates("real", chunks[:1], first=8)
+    with pytest.raises(NonFiniteError, match=r"real observation hold NaN or inf \(environment: candidates \{1: \[10\]\}\)"):
+        check_candidates("real", chunks, first=8)
+
+
 def test_an_empty_supplied_mask_is_a_missing_object(pi0):
     """Environment 0 gets an empty mask: the step is the one the masking step's "not found" flag gives."""
     policy, cfg, batch = pi0
