@@ -37,6 +37,9 @@ class TinyMaskingModels:
 @pytest.fixture(scope="session")
 def masking_models(tmp_path_factory) -> TinyMaskingModels:
     root = tmp_path_factory.mktemp("masking_models")
-    return TinyMaskingModels(
-        build_grounding_dino(root / "grounding_dino"), build_sam2_video(root / "sam2_video")
-    )
+    # Fixed weights whichever test runs first: the global generator's state depends on the test order.
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        return TinyMaskingModels(
+            build_grounding_dino(root / "grounding_dino"), build_sam2_video(root / "sam2_video")
+        )

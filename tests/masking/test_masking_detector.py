@@ -1,5 +1,7 @@
 """The real Grounding-DINO code path on a tiny random checkpoint: plumbing and geometry, not quality."""
 
+import math
+
 import torch
 
 from lerobot_sdn.masking.detector import GroundingDinoDetector
@@ -27,8 +29,11 @@ def test_detects_batched_over_cameras_with_clipped_boxes(masking_models):
 
 
 def test_unreachable_threshold_finds_nothing(masking_models):
+    # Scores are probabilities and reaching a threshold counts, so a saturated sigmoid reaches 1.0: only a
+    # threshold above 1 is out of reach for every box.
+    above_one = math.nextafter(1.0, 2.0)
     detector = GroundingDinoDetector(
-        str(masking_models.detector), "cpu", box_threshold=1.0, text_threshold=1.0
+        str(masking_models.detector), "cpu", box_threshold=above_one, text_threshold=above_one
     )
     result = detector.detect([torch.zeros(32, 32, 3, dtype=torch.uint8)], [["carrot"]])[0]
     assert not result.found.any() and result.boxes.abs().sum() == 0
