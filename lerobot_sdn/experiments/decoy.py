@@ -9,6 +9,7 @@ when that point is nearer, in x and y, to the cube than to the decoy region (its
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,3 +93,26 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": (float(diffs.mean() - half), float(diffs.mean() + half)),
     }
+
+
+def step_modes(
+    lines: Iterable[dict],
+    cube_xy: Callable[[int], np.ndarray],
+    to_env_units: Callable[[np.ndarray], np.ndarray],
+) -> list[StepModes]:
+    """The modes of the recorded replanning steps before ``APPROACH_STEPS``.
+
+    Args:
+        lines: ``sdn_candidates.jsonl`` records (``--policy.sdn.record_candidates=true``), each with
+            ``episode_ix``, ``step``, ``chosen`` and ``positives`` (N, L, D) in the policy's normalised output space.
+        cube_xy: the cube's initial (x, y) of an episode, from its index.
+        to_env_units: the policy's postprocessor on an ``(N, L, D)`` array (normalised -> joint targets).
+    """
+    modes = []
+    for line in lines:
+        if line["step"] >= APPROACH_STEPS:
+            continue
+        chunks = to_env_units(np.asarray(line["positives"], dtype=np.float32))
+        modes.append(StepModes(line["episode_ix"], line["step"],
+                               grounded(aim_points(chunks), cube_xy(line["episode_ix"])), int(line["chosen"])))
+    return modes

@@ -7,6 +7,7 @@
                 [--sdn corruption=state --sdn num_samples=8 ...]
     run.py table --out DIR [--reference base] [--plot PNG]   # markdown table (and plot) of <DIR>/<arm>/eval_info.json
     run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
+    run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
 
 Every run writes ``run_meta.json`` (argv, wall seconds, host, start time) next to lerobot's outputs.
 Run with MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1.
@@ -35,7 +36,11 @@ from lerobot_sdn.experiments.closed_loop import (
     train_command,
     training_curve,
 )
+from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
+from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
 from lerobot_sdn.metrics import mcnemar_exact
+
+MODES_FILE = "decoy_modes.json"
 
 
 def run_logged(argv: list[str], out_dir: Path) -> float:
@@ -171,6 +176,45 @@ def plot_curve(rows: list[dict[str, float]], png: Path) -> None:
     axis.figure.savefig(png, dpi=110)
 
 
+def run_flag(run_dir: Path, flag: str) -> str:
+    """The value of lerobot-eval's ``flag`` (``--seed``, ``--policy.path``) in the run's ``run_meta.json``."""
+    argv = json.loads((run_dir / "run_meta.json").read_text())["argv"]
+    values = [arg.split("=", 1)[1] for arg in argv if arg.startswith(f"{flag}=")]
+    if not values:
+        raise SystemExit(f"{run_dir}/run_meta.json: lerobot-eval ran without {flag}=; evaluate with run.py eval")
+    return values[-1]
+
+
+def decoy_modes(run_dir: Path) -> dict:
+    """Modes of an SDN run's recorded candidates (``--sdn record_candidates=true``) on TransferCube: episode ``i``
+    is seed ``--seed + i``, whose cube pose gym-aloha draws from the seed; candidates are unnormalised with the
+    evaluated checkpoint's own postprocessor."""
+    import numpy as np
+    import torch
+    from lerobot.processor import PolicyProcessorPipeline
+    from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+
+    from lerobot_sdn.envs.scripted_expert import object_poses
+
+    candidates = run_dir / CANDIDATES_FILE
+    if not candidates.exists():
+        raise SystemExit(f"{candidates}: no recorded candidates; evaluate with --sdn record_candidates=true")
+    seed = int(run_flag(run_dir, "--seed"))
+    postprocessor = PolicyProcessorPipeline.from_pretrained(
+        run_flag(run_dir, "--policy.path"), config_filename="policy_postprocessor.json",
+        to_transition=policy_action_to_transition, to_output=transition_to_policy_action)
+
+    def to_env_units(chunks: np.ndarray) -> np.ndarray:
+        return postprocessor(torch.from_numpy(chunks)).numpy()
+
+    with open(candidates) as lines:
+        modes = step_modes((json.loads(line) for line in lines), lambda episode: object_poses(
+            "transfer_cube", seed + episode)[:2], to_env_units)
+    if not modes:
+        raise SystemExit(f"{candidates}: no replanning step before env step {APPROACH_STEPS} was recorded")
+    return summarize(modes)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -210,6 +254,8 @@ def main(argv: list[str] | None = None) -> None:
     curve.add_argument("--csv", type=Path, required=True)
     curve.add_argument("--log-freq", type=int, required=True, help="the run's --log_freq (run_meta.json's argv)")
     curve.add_argument("--plot", type=Path, default=None)
+    modes = sub.add_parser("modes", help=f"writes <run>/{MODES_FILE}")
+    modes.add_argument("--run", type=Path, required=True, help=f"an SDN run's folder (with {CANDIDATES_FILE})")
     args = parser.parse_args(argv)
 
     if args.command == "train":
@@ -235,6 +281,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(rows)} logged steps -> {args.csv}")
         if args.plot:
             plot_curve(rows, args.plot)
+    elif args.command == "modes":
+        summary = decoy_modes(args.run)
+        (args.run / MODES_FILE).write_text(json.dumps(summary, indent=2) + "\n")
+        print(json.dumps(summary, indent=2))
     else:
         print(table(args.out, args.reference))
         if args.plot:

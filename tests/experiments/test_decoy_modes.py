@@ -1,10 +1,19 @@
 """Decoy-experiment mode classification: by hand, and on the expert's own grounded and decoy demonstrations."""
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+from safetensors.torch import load_file
 
 from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, object_poses
 from lerobot_sdn.experiments.decoy import StepModes, aim_points, distance_to_region, grounded, summarize
+
+RUN = Path(__file__).resolve().parents[2] / "scripts" / "closed_loop" / "run.py"
 
 
 def test_distance_to_the_region_by_hand():
@@ -45,3 +54,49 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     assert summary["picked_minus_all"] == pytest.approx(diffs.mean())
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(2)
     assert summary["picked_minus_all_ci95"] == pytest.approx((diffs.mean() - half, diffs.mean() + half))
+
+
+def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path):
+    """``run.py modes`` on a hand-made run: the committed checkpoint's postprocessor turns the recorded normalised
+    candidates back into joint targets, the episode's seed (--seed + episode) gives the cube."""
+    checkpoint = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
+    stats = load_file(checkpoint / "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
+    low, high = stats["action.min"].numpy(), stats["action.max"].numpy()
+
+    def normalised(chunk):  # lerobot's MIN_MAX: [min, max] -> [-1, 1]
+        return 2 * (chunk - low) / (high - low) - 1
+
+    run_seed, lines = 3, []
+    picks = {0: [0, 0, 0, 0, 0, 0], 5: [1, 0, 0, 0, 0, 1]}  # episode 5 (seed 8) picks a decoy at steps 0 and 160
+    for episode, chosen in picks.items():
+        seed = run_seed + episode
+        real = joint_trajectory("transfer_cube", seed)
+        decoy = joint_trajectory("transfer_cube", seed, plan_poses=decoy_target(seed))
+        for step, pick in zip((0, 32, 64, 96, 128, 160), chosen):
+            chunks = [normalised(actions[step : step + 64]) for actions in (real, decoy, decoy, real)]
+            lines.append({"task_group": "aloha", "task_id": 0, "episode_ix": episode, "step": step, "chosen": pick,
+                          "positives": np.stack(chunks).round(5).tolist()})
+    run_dir = tmp_path / "sdn_full"
+    run_dir.mkdir()
+    (run_dir / "sdn_candidates.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    argv = ["lerobot-eval", f"--policy.path={checkpoint}", f"--seed={run_seed}", "--eval.n_episodes=6"]
+    (run_dir / "run_meta.json").write_text(json.dumps({"argv": argv}))
+
+    done = subprocess.run([sys.executable, str(RUN), "modes", "--run", str(run_dir)], capture_output=True,
+                          text=True, env={**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((run_dir / "decoy_modes.json").read_text())
+    # step 160 is after the approach; half the candidates aim at the cube; picks: 5/5 and 4/5 grounded
+    assert summary["episodes"] == 2 and summary["steps"] == 10 and summary["candidates"] == 40
+    assert summary["share_all_episodes"] == pytest.approx(0.5)
+    assert summary["share_picked_episodes"] == pytest.approx(0.9)
+    assert summary["picked_minus_all"] == pytest.approx(0.4)
+
+
+def test_run_modes_without_recorded_candidates_says_how_to_record(tmp_path):
+    (tmp_path / "run_meta.json").write_text(json.dumps({"argv": ["lerobot-eval", "--seed=3"]}))
+    done = subprocess.run([sys.executable, str(RUN), "modes", "--run", str(tmp_path)], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"{tmp_path}/sdn_candidates.jsonl: no recorded candidates; evaluate with --sdn record_candidates=true")
