@@ -220,8 +220,9 @@ class EvalSpec:
     episode_length: int = 400
     """Control steps per episode (lerobot's aloha default)."""
 
-    n_action_steps: int | None = None
-    """Actions executed per chunk before replanning; ``None`` keeps the checkpoint's (its training value)."""
+    policy_flags: dict[str, str] = field(default_factory=dict)
+    """``--policy.<key>=<value>`` flags of every condition (``n_action_steps``, ``num_inference_steps``); the
+    checkpoint's own values otherwise."""
 
     sdn_flags: dict[str, str] = field(default_factory=lambda: {"corruption": "state"})
     """``--policy.sdn.<key>=<value>`` flags of the SDN conditions (ignored for ``base``)."""
@@ -247,8 +248,7 @@ def eval_command(spec: EvalSpec) -> list[str]:
         f"--seed={spec.seed}",
         f"--output_dir={spec.output_dir}",
     ]
-    if spec.n_action_steps is not None:
-        argv.append(f"--policy.n_action_steps={spec.n_action_steps}")
+    argv += [f"--policy.{key}={value}" for key, value in spec.policy_flags.items()]
     if spec.condition == "best_of_n_random":
         argv += ["--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random"]
     elif spec.condition != "base":

@@ -4,7 +4,7 @@
     run.py train --dataset DIR --out DIR --arch diffusion [--steps N] [--batch-size B] [--lr 1e-4]
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
-                [--sdn corruption=state --sdn num_samples=8 ...]
+                [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
     run.py table --out DIR [--reference base] [--plot PNG]   # markdown table (and plot) of <DIR>/<arm>/eval_info.json
     run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
     run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
@@ -239,8 +239,9 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--batch-size", type=int, default=EvalSpec.batch_size)
     evaluate.add_argument("--height", type=int, default=EvalSpec.height, help="camera height (as the training data)")
     evaluate.add_argument("--width", type=int, default=EvalSpec.width, help="camera width (as the training data)")
-    evaluate.add_argument("--n-action-steps", type=int, default=None,
-                          help="actions executed per chunk (default: the checkpoint's)")
+    evaluate.add_argument("--policy", action="append", default=[], metavar="KEY=VALUE",
+                          help="--policy.KEY=VALUE for every condition (n_action_steps=8, num_inference_steps=50; "
+                               "default: the checkpoint's)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
     evaluate.add_argument("--sdn", action="append", default=[], metavar="KEY=VALUE",
@@ -268,10 +269,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"trained in {run_logged(train_command(spec), args.out):.0f} s -> {args.out}")
     elif args.command == "eval":
         sdn_flags = dict(flag.split("=", 1) for flag in args.sdn) or {"corruption": "state"}
+        policy_flags = dict(flag.split("=", 1) for flag in args.policy)
         for condition in args.conditions:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
-                            n_action_steps=args.n_action_steps, height=args.height, width=args.width)
+                            policy_flags=policy_flags, height=args.height, width=args.width)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
         print(table(args.out))
     elif args.command == "curve":

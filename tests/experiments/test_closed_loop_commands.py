@@ -41,10 +41,15 @@ def test_paired_difference_by_hand():
         paired_difference([1.0], [0.0])
 
 
-def test_replanning_interval_is_the_checkpoints_unless_set():
-    assert not [f for f in flags("base") if f.startswith("--policy.n_action_steps")]
-    spec = EvalSpec(Path("ckpt"), Path("out"), condition="sdn_full", n_action_steps=10)
-    assert "--policy.n_action_steps=10" in eval_command(spec)
+def test_policy_settings_are_the_checkpoints_unless_set_then_every_arm_gets_them():
+    policy_flags = [f for f in flags("base") if f.startswith("--policy.") and f not in (
+        "--policy.path=ckpt", "--policy.device=cpu")]
+    assert policy_flags == []
+    for condition in CONDITIONS:
+        spec = EvalSpec(Path("ckpt"), Path("out"), condition=condition,
+                        policy_flags={"n_action_steps": "10", "num_inference_steps": "50"})
+        argv = eval_command(spec)
+        assert "--policy.n_action_steps=10" in argv and "--policy.num_inference_steps=50" in argv
 
 
 def test_training_curve_reads_lerobot_train_log_lines():
