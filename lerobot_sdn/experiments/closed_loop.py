@@ -6,6 +6,7 @@ sizes.
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -203,10 +204,10 @@ class EvalSpec:
     """``aloha_fast``, or ``aloha_fast_sdn`` for simulator object masks (``masking.source=simulator``)."""
 
     height: int = 120
-    """Camera height (as the training data)."""
+    """Camera height: the checkpoint's (``checkpoint_camera``)."""
 
     width: int = 160
-    """Camera width (as the training data)."""
+    """Camera width: the checkpoint's (``checkpoint_camera``)."""
 
     n_episodes: int = 50
     """Episodes; their seeds are ``seed .. seed + n_episodes - 1``."""
@@ -226,6 +227,19 @@ class EvalSpec:
 
     sdn_flags: dict[str, str] = field(default_factory=lambda: {"corruption": "state"})
     """``--policy.sdn.<key>=<value>`` flags of the SDN conditions (ignored for ``base``)."""
+
+
+CAMERA_KEY = "observation.images.top"
+
+
+def checkpoint_camera(checkpoint: Path) -> tuple[int, int]:
+    """``(height, width)`` of the camera a checkpoint was trained on (its ``config.json`` input features): the
+    policy runs on any size without a word, so the evaluation must render exactly this one."""
+    features = json.loads((Path(checkpoint) / "config.json").read_text())["input_features"]
+    if CAMERA_KEY not in features:
+        raise ValueError(f"{checkpoint}/config.json: no {CAMERA_KEY} input; the closed-loop runs use that camera")
+    _, height, width = features[CAMERA_KEY]["shape"]
+    return height, width
 
 
 def eval_command(spec: EvalSpec) -> list[str]:

@@ -31,6 +31,7 @@ from lerobot_sdn.experiments.closed_loop import (
     EvalSpec,
     SmolVLAArch,
     TrainSpec,
+    checkpoint_camera,
     eval_command,
     paired_difference,
     train_command,
@@ -237,8 +238,9 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--n-episodes", type=int, default=EvalSpec.n_episodes)
     evaluate.add_argument("--seed", type=int, default=EvalSpec.seed)
     evaluate.add_argument("--batch-size", type=int, default=EvalSpec.batch_size)
-    evaluate.add_argument("--height", type=int, default=EvalSpec.height, help="camera height (as the training data)")
-    evaluate.add_argument("--width", type=int, default=EvalSpec.width, help="camera width (as the training data)")
+    evaluate.add_argument("--height", type=int, default=None, help="camera height (default and only choice: the "
+                                                                        "checkpoint's)")
+    evaluate.add_argument("--width", type=int, default=None, help="camera width (the checkpoint's)")
     evaluate.add_argument("--policy", action="append", default=[], metavar="KEY=VALUE",
                           help="--policy.KEY=VALUE for every condition (n_action_steps=8, num_inference_steps=50; "
                                "default: the checkpoint's)")
@@ -270,10 +272,14 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "eval":
         sdn_flags = dict(flag.split("=", 1) for flag in args.sdn) or {"corruption": "state"}
         policy_flags = dict(flag.split("=", 1) for flag in args.policy)
+        height, width = checkpoint_camera(args.checkpoint)
+        if (args.height or height, args.width or width) != (height, width):
+            parser.error(f"--height/--width: {args.checkpoint} was trained on a {height}x{width} camera, got "
+                         f"{args.height or height}x{args.width or width}; leave them out to use the checkpoint's")
         for condition in args.conditions:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
-                            policy_flags=policy_flags, height=args.height, width=args.width)
+                            policy_flags=policy_flags, height=height, width=width)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
         print(table(args.out))
     elif args.command == "curve":

@@ -77,3 +77,26 @@ def test_diffusion_recipe_is_plain_lerobot_train_flags():
                  "--policy.drop_n_last_frames=32", "--policy.down_dims=[64,128,256]", "--policy.use_amp=true",
                  "--batch_size=16", "--steps=20000", "--policy.optimizer_lr=0.0001"):
         assert flag in argv, flag
+
+
+def test_evaluation_camera_is_the_checkpoints(tmp_path):
+    """lerobot-eval runs a policy on any camera size without a word (a 120x160 render of the 240x320 policy ran
+    to the end), so the runner takes the size from the checkpoint and refuses another."""
+    import json
+    import subprocess
+    import sys
+
+    from lerobot_sdn.experiments.closed_loop import checkpoint_camera
+
+    committed = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
+    assert checkpoint_camera(committed) == (240, 320)
+    (tmp_path / "config.json").write_text(json.dumps({"input_features": {"observation.state": {"shape": [14]}}}))
+    with pytest.raises(ValueError, match="no observation.images.top input"):
+        checkpoint_camera(tmp_path)
+    run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    done = subprocess.run([sys.executable, str(run), "eval", "--checkpoint", str(committed), "--out",
+                           str(tmp_path / "out"), "--height", "120", "--width", "160"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and not (tmp_path / "out").exists()
+    assert done.stderr.strip().splitlines()[-1].endswith(
+        "was trained on a 240x320 camera, got 120x160; leave them out to use the checkpoint's")
