@@ -22,7 +22,7 @@ import importlib
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from importlib.metadata import version
+from importlib.metadata import PackageNotFoundError, version
 from types import ModuleType
 from typing import Any
 
@@ -125,7 +125,14 @@ _slots: dict[str, tuple[type, type]] = {}
 
 
 def lerobot_version() -> str:
-    return version("lerobot")
+    """The installed lerobot's version; :class:`IntegrationError` when this environment has none."""
+    try:
+        return version("lerobot")
+    except PackageNotFoundError:
+        raise IntegrationError(
+            "lerobot_sdn is a LeRobot plugin and this environment has no lerobot: install it beside the plugin "
+            f"(pip install 'lerobot{SUPPORTED_LEROBOT}')"
+        ) from None
 
 
 def check_lerobot_version(patches: Iterable[Patch] = (*PATCHES, REGISTRY_SLOTS)) -> None:

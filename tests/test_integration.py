@@ -85,6 +85,16 @@ def test_another_lerobot_version_is_refused_before_anything_changes(monkeypatch)
     assert raw(owner, name) is current
 
 
+def test_an_environment_without_lerobot_is_told_to_install_it(monkeypatch):
+    def not_installed(name):
+        raise integration.PackageNotFoundError(name)
+
+    monkeypatch.setattr(integration, "version", not_installed)
+    with pytest.raises(integration.IntegrationError, match=r"has no lerobot: install it beside the plugin "
+                                                           r"\(pip install 'lerobot>=0\.6\.1,<0\.7'\)$"):
+        integration.check_lerobot_version()
+
+
 def test_a_target_lerobot_no_longer_has_is_named(monkeypatch):
     missing = integration.Patch("lerobot.configs.policies:PreTrainedConfig.no_such_method",
                                 "lerobot_sdn.errors:reports_config_errors", "a test")
