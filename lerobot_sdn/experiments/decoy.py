@@ -75,13 +75,13 @@ class StepModes:
 def summarize(steps: list[StepModes]) -> dict[str, float | int]:
     """Grounded shares over the approach steps: among all candidates, among the picks, per step and averaged
     per episode first (episodes weigh equally, whatever their number of steps), with the per-episode paired
-    difference picks - all and its 95% interval (normal approximation over episodes)."""
+    difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode)."""
     steps = [s for s in steps if s.step < APPROACH_STEPS]
     episodes = sorted({s.episode for s in steps})
     per_episode = np.array([[np.mean([s.share_all for s in steps if s.episode == e]),
                              np.mean([s.chosen_grounded for s in steps if s.episode == e])] for e in episodes])
     diffs = per_episode[:, 1] - per_episode[:, 0]
-    half = 1.96 * diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else float("nan")
+    half = 1.96 * diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else None
     return {
         "episodes": len(episodes),
         "steps": len(steps),
@@ -91,7 +91,7 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "share_all_episodes": float(per_episode[:, 0].mean()),
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
-        "picked_minus_all_ci95": (float(diffs.mean() - half), float(diffs.mean() + half)),
+        "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
     }
 
 

@@ -54,6 +54,7 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     assert summary["picked_minus_all"] == pytest.approx(diffs.mean())
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(2)
     assert summary["picked_minus_all_ci95"] == pytest.approx((diffs.mean() - half, diffs.mean() + half))
+    assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval
 
 
 def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path):
