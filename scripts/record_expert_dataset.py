@@ -33,8 +33,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
 from lerobot_sdn.envs.configs import GYM_TASKS, TASK_DESCRIPTIONS
 from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, load_mocap_model, replay_rewards
+from lerobot_sdn.experiments.closed_loop import CAMERA_KEY
 
-IMAGE_KEY = "observation.images.top"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
 
@@ -66,7 +66,7 @@ def is_decoy_episode(index: int, share: float) -> bool:
 def dataset_features(height: int, width: int) -> dict:
     """LeRobotDataset features of the recorded episodes."""
     return {
-        IMAGE_KEY: {"dtype": "image", "shape": (height, width, 3), "names": ["height", "width", "channels"]},
+        CAMERA_KEY: {"dtype": "image", "shape": (height, width, 3), "names": ["height", "width", "channels"]},
         STATE_KEY: {"dtype": "float32", "shape": (len(JOINTS),), "names": list(JOINTS)},
         ACTION_KEY: {"dtype": "float32", "shape": (len(JOINTS),), "names": list(JOINTS)},
     }
@@ -124,7 +124,7 @@ def record_expert_dataset(
         observation, _ = env.reset(seed=seed)
         for action in actions:
             dataset.add_frame({
-                IMAGE_KEY: observation["pixels"]["top"],
+                CAMERA_KEY: observation["pixels"]["top"],
                 STATE_KEY: observation["agent_pos"].astype(np.float32),
                 ACTION_KEY: action,
                 "task": instruction,

@@ -44,6 +44,14 @@ from lerobot_sdn.metrics import mcnemar_exact
 MODES_FILE = "decoy_modes.json"
 
 
+def key_value(text: str) -> tuple[str, str]:
+    """argparse type of ``--sdn`` and ``--policy``: ``KEY=VALUE``."""
+    key, equals, value = text.partition("=")
+    if not (key and equals):
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key, value
+
+
 def run_logged(argv: list[str], out_dir: Path) -> float:
     """Run ``argv`` (log to ``<out_dir>.log``, unbuffered so that a killed run keeps its log), write
     ``<out_dir>/run_meta.json``; return wall seconds."""
@@ -241,12 +249,12 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--height", type=int, default=None, help="camera height (default and only choice: the "
                                                                         "checkpoint's)")
     evaluate.add_argument("--width", type=int, default=None, help="camera width (the checkpoint's)")
-    evaluate.add_argument("--policy", action="append", default=[], metavar="KEY=VALUE",
+    evaluate.add_argument("--policy", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                           help="--policy.KEY=VALUE for every condition (n_action_steps=8, num_inference_steps=50; "
                                "default: the checkpoint's)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
-    evaluate.add_argument("--sdn", action="append", default=[], metavar="KEY=VALUE",
+    evaluate.add_argument("--sdn", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                           help="--policy.sdn.KEY=VALUE for the SDN conditions (default: corruption=state)")
     tab = sub.add_parser("table")
     tab.add_argument("--out", type=Path, required=True)
@@ -270,8 +278,8 @@ def main(argv: list[str] | None = None) -> None:
                          init_checkpoint=args.init_checkpoint)
         print(f"trained in {run_logged(train_command(spec), args.out):.0f} s -> {args.out}")
     elif args.command == "eval":
-        sdn_flags = dict(flag.split("=", 1) for flag in args.sdn) or {"corruption": "state"}
-        policy_flags = dict(flag.split("=", 1) for flag in args.policy)
+        sdn_flags = dict(args.sdn) or {"corruption": "state"}
+        policy_flags = dict(args.policy)
         height, width = checkpoint_camera(args.checkpoint)
         if (args.height or height, args.width or width) != (height, width):
             parser.error(f"--height/--width: {args.checkpoint} was trained on a {height}x{width} camera, got "

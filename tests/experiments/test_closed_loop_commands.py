@@ -100,3 +100,16 @@ def test_evaluation_camera_is_the_checkpoints(tmp_path):
     assert done.returncode == 2 and not (tmp_path / "out").exists()
     assert done.stderr.strip().splitlines()[-1].endswith(
         "was trained on a 240x320 camera, got 120x160; leave them out to use the checkpoint's")
+
+
+@pytest.mark.parametrize("flag", ["--sdn", "--policy"])
+def test_a_setting_without_a_value_is_refused_in_one_line(tmp_path, flag):
+    import subprocess
+    import sys
+
+    run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    done = subprocess.run([sys.executable, str(run), "eval", "--checkpoint", str(tmp_path), "--out",
+                           str(tmp_path / "out"), flag, "num_samples"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1].endswith(
+        f"argument {flag}: expected KEY=VALUE, got 'num_samples'")

@@ -11,10 +11,17 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from record_expert_dataset import IMAGE_KEY, STATE_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
+from record_expert_dataset import STATE_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
 from safetensors.torch import load_file
 
-from lerobot_sdn.experiments.closed_loop import EvalSpec, SmolVLAArch, TrainSpec, eval_command, train_command
+from lerobot_sdn.experiments.closed_loop import (
+    CAMERA_KEY,
+    EvalSpec,
+    SmolVLAArch,
+    TrainSpec,
+    eval_command,
+    train_command,
+)
 
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
@@ -34,7 +41,7 @@ def test_demos_train_and_evaluate_with_and_without_sdn(tmp_path):
     dataset = LeRobotDataset("local/aloha_scripted", root=tmp_path / "demos")
     assert dataset.num_episodes == 2 and dataset.meta.tasks.index.tolist() == [INSTRUCTION]
     frame = dataset[0]
-    assert frame[IMAGE_KEY].shape == (3, 24, 32) and frame["task"] == INSTRUCTION
+    assert frame[CAMERA_KEY].shape == (3, 24, 32) and frame["task"] == INSTRUCTION
     assert np.allclose(frame[STATE_KEY].numpy()[:6], [0, -0.96, 1.16, 0, -0.3, 0], atol=1e-4)  # reset pose
 
     vlm = tmp_path / "vlm"
