@@ -16,6 +16,7 @@ Both are undefined (``None``) for episodes too short to hold one window (4 and 2
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Sequence
 
 import torch
@@ -101,6 +102,18 @@ def wilson_interval(successes: int, trials: int, z: float = 1.96) -> tuple[float
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def paired_difference(treated: Sequence[float], base: Sequence[float], z: float = 1.96) -> tuple[float, float, float]:
+    """Mean of the per-seed differences ``treated - base`` and its normal-approximation interval
+    ``mean -+ z * sd / sqrt(n)`` (same seeds, same order; at least two)."""
+    if len(treated) != len(base) or len(base) < 2:
+        raise ValueError(f"paired_difference needs two equal-length sequences of >= 2 values, got {len(treated)} "
+                         f"and {len(base)}")
+    diffs = [float(t) - float(b) for t, b in zip(treated, base)]
+    mean = statistics.fmean(diffs)
+    half = z * statistics.stdev(diffs) / math.sqrt(len(diffs))
+    return mean, mean - half, mean + half
+
+
 def mcnemar_exact(won: int, lost: int) -> float:
     """Two-sided exact McNemar p-value of paired binary outcomes: ``won`` pairs where only the treated arm
     succeeded, ``lost`` where only the base did (the binomial test of ``won`` out of ``won + lost`` against 1/2;
@@ -124,8 +137,29 @@ def mcnemar_power(pairs: int, discordance: float, difference: float, alpha: floa
     win = 0.5 + difference / (2 * discordance)
     power = 0.0
     for n in range(pairs + 1):
-        weight = math.comb(pairs, n) * discordance**n * (1 - discordance) ** (pairs - n)
-        rejected = sum(math.comb(n, w) * win**w * (1 - win) ** (n - w) for w in range(n + 1)
-                       if mcnemar_exact(w, n - w) < alpha)
-        power += weight * rejected
+        # mcnemar_exact(w, n - w) grows with min(w, n - w), so the test rejects on two tails min(w, n - w) <= c;
+        # c is found on the running sum of C(n, i), the same integers mcnemar_exact divides by 2^n
+        tail, c = 0, -1
+        while c + 1 < n - c - 1 and 2 * (tail + math.comb(n, c + 1)) / 2**n < alpha:
+            c += 1
+            tail += math.comb(n, c)
+        rejected = sum(math.comb(n, w) * (win**w * (1 - win) ** (n - w) + win ** (n - w) * (1 - win) ** w)
+                       for w in range(c + 1))
+        power += math.comb(pairs, n) * discordance**n * (1 - discordance) ** (pairs - n) * rejected
     return power
+
+
+def minimum_detectable_difference(pairs: int, discordance: float, power: float = 0.8, alpha: float = 0.05,
+                                  tolerance: float = 1e-4) -> float | None:
+    """The smallest success difference (a share, within ``tolerance``) that :func:`mcnemar_exact` at level
+    ``alpha`` detects with probability ``power`` over ``pairs`` pairs of which a share ``discordance`` is
+    discordant; ``None`` when not even ``difference = discordance`` (every discordant pair a win) reaches it."""
+    if not 0 < power < 1:
+        raise ValueError(f"power must be in (0, 1), got {power}")
+    if mcnemar_power(pairs, discordance, discordance, alpha) < power:
+        return None
+    low, high = 0.0, discordance  # power(low) < power <= power(high); the power grows with the difference
+    while high - low > tolerance:
+        middle = (low + high) / 2
+        low, high = (low, middle) if mcnemar_power(pairs, discordance, middle, alpha) >= power else (middle, high)
+    return high

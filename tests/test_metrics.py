@@ -284,3 +284,51 @@ def test_mcnemar_power_by_hand_and_against_simulation():
     wins = rng.binomial(discordant, 0.5 + 0.15 / 0.8)
     simulated = np.mean([mcnemar_exact(w, n - w) < 0.05 for w, n in zip(wins, discordant)])
     assert abs(mcnemar_power(60, 0.4, 0.15) - simulated) < 0.03
+
+
+def test_paired_difference_by_hand():
+    from lerobot_sdn.metrics import paired_difference
+
+    # diffs 1, 2, 3: mean 2, sd 1, half-width 1.96 / sqrt(3)
+    mean, low, high = paired_difference([2.0, 4.0, 6.0], [1.0, 2.0, 3.0])
+    assert mean == 2.0
+    assert abs(high - mean - 1.96 / 3**0.5) < 1e-12 and abs(mean - low - 1.96 / 3**0.5) < 1e-12
+    with pytest.raises(ValueError, match="paired_difference"):
+        paired_difference([1.0], [0.0])
+    with pytest.raises(ValueError, match="equal-length"):
+        paired_difference([1.0, 2.0, 3.0], [0.0, 1.0])
+
+
+def brute_force_power(pairs, discordance, difference, alpha):
+    """Every (discordant, won) outcome weighed by its probability, kept where mcnemar_exact rejects."""
+    from lerobot_sdn.metrics import mcnemar_exact
+
+    win = 0.5 + difference / (2 * discordance)
+    return sum(math.comb(pairs, n) * discordance**n * (1 - discordance) ** (pairs - n)
+               * math.comb(n, w) * win**w * (1 - win) ** (n - w)
+               for n in range(pairs + 1) for w in range(n + 1) if mcnemar_exact(w, n - w) < alpha)
+
+
+@pytest.mark.parametrize("pairs, discordance, difference, alpha", [
+    (30, 0.4, 0.1, 0.05), (41, 0.25, -0.2, 0.05), (25, 0.9, 0.0, 0.1), (60, 0.5, 0.3, 0.01)])
+def test_mcnemar_power_matches_every_outcome_counted(pairs, discordance, difference, alpha):
+    from lerobot_sdn.metrics import mcnemar_power
+
+    assert mcnemar_power(pairs, discordance, difference, alpha) == pytest.approx(
+        brute_force_power(pairs, discordance, difference, alpha), rel=1e-9, abs=1e-15)
+
+
+def test_minimum_detectable_difference_is_where_the_power_crosses():
+    from lerobot_sdn.metrics import mcnemar_power, minimum_detectable_difference
+
+    # the protocol's numbers: 300 pairs, 35% discordant, power 0.62 at 8 points and 0.82 at 10
+    found = minimum_detectable_difference(300, 0.35, power=0.8, tolerance=1e-4)
+    assert 0.08 < found < 0.10
+    assert mcnemar_power(300, 0.35, found) >= 0.8 > mcnemar_power(300, 0.35, found - 1e-4)
+    # more pairs detect less; more power needs more
+    assert minimum_detectable_difference(400, 0.35, tolerance=1e-3) < found
+    assert found < minimum_detectable_difference(300, 0.35, power=0.9, tolerance=1e-3)
+    # 5 pairs never reach p < 0.05 (the smallest p is 2/32): nothing is detectable
+    assert minimum_detectable_difference(5, 1.0) is None
+    with pytest.raises(ValueError, match="power"):
+        minimum_detectable_difference(300, 0.35, power=1.0)

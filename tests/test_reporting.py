@@ -126,3 +126,69 @@ def test_adaptive_runs_are_labelled_and_show_the_candidates_they_sampled():
     assert default_label(adaptive.overall) == "sdn N<=12 adaptive"
     assert default_label(run_of("sdn", {"a": 5}).overall) == "sdn N=12"  # runs from before adaptive N too
     assert motion_table([base, adaptive], base).splitlines()[3].startswith("| sdn | 7.2 (<= 12) |")
+
+
+def paired_run(label, successes, jerks, atvs=None, first_episode=0, **overall):
+    """A one-task run whose episode ``first_episode + i`` has the i-th success and JerkRMS (ATV: JerkRMS / 2)."""
+    atvs = atvs or [None if j is None else j / 2 for j in jerks]
+    episodes = [{"episode_ix": first_episode + i, "success": s, "jerk_rms": j, "atv": a}
+                for i, (s, j, a) in enumerate(zip(successes, jerks, atvs, strict=True))]
+    defaults = {"run": {"method": "base" if label == "base" else "sdn", "num_candidates": 1 if label == "base" else 8},
+                "n_episodes": len(episodes), "pc_success": 100 * sum(successes) / len(successes),
+                "pc_success_ci95": [1.0, 99.0], "jerk_rms": 0.25, "atv": 0.125, "grounding_margin": None,
+                "stage1_changed_rate": None, "candidate_spread": None,
+                "latency": {"n": 3, "mean_ms": 5.0, "p50_ms": 4.0, "p95_ms": 9.0}}
+    tasks = [TaskResult("aloha", len(successes), sum(successes))]
+    return Run(label, Path(label), tasks, {**defaults, **overall}, episodes, None, avg_max_reward=2.5)
+
+
+def test_paired_table_pairs_seeds_by_hand():
+    from lerobot_sdn.reporting.tables import paired_table
+
+    base = paired_run("base", [1, 0, 0, 1, 0], [0.3, 0.4, 0.5, 0.2, None])
+    sdn = paired_run("sdn_full", [1, 1, 0, 0, 1], [0.2, 0.2, 0.3, 0.1, 0.2])
+    lines = paired_table([base, sdn], base).splitlines()
+    assert lines[0].startswith("| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs base")
+    assert lines[2] == ("| base | 5 | 40.0 [1.0, 99.0] | (reference) | 2.50 | 0.2500 | (reference) | 0.1250 | "
+                        "(reference) |")
+    # success diffs 0, 1, 0, -1, 1: mean 0.2, sd sqrt(0.7); seeds 1 and 4 won, 3 lost: p = 2 (1 + 3) / 8 = 1
+    half = 1.96 * 0.7**0.5 / 5**0.5
+    success = f"+20.0 [{100 * (0.2 - half):+.1f}, {100 * (0.2 + half):+.1f}] (+2/-1 of 5, McNemar p=1)"
+    # JerkRMS only where both define it (seeds 0-3): diffs -0.1, -0.2, -0.2, -0.1, sd sqrt(0.01 / 3)
+    jerk_half = 1.96 * (0.01 / 3) ** 0.5 / 2
+    jerk = f"-0.1500 [{-0.15 - jerk_half:+.4f}, {-0.15 + jerk_half:+.4f}]"
+    atv = f"-0.0750 [{-0.075 - jerk_half / 2:+.4f}, {-0.075 + jerk_half / 2:+.4f}]"
+    assert lines[3] == f"| sdn_full | 5 | 60.0 [1.0, 99.0] | {success} | 2.50 | 0.2500 | {jerk} | 0.1250 | {atv} |"
+
+
+def test_only_the_seeds_both_arms_ran_are_paired():
+    from lerobot_sdn.reporting.paired import by_episode, success_pairs
+
+    base = paired_run("base", [0, 0, 1, 1], [0.1] * 4)
+    later = paired_run("sdn_full", [1, 1, 1, 1, 1], [0.1] * 5, first_episode=2)  # episodes 2-6
+    pairs = success_pairs(later, base)
+    assert (pairs.pairs, pairs.won, pairs.lost, pairs.difference) == (2, 0, 0, (0.0, 0.0, 0.0))
+    twice = paired_run("base", [0, 1], [0.1, 0.1])
+    twice.episodes[1]["episode_ix"] = 0
+    with pytest.raises(ValueError, match="episode 0 appears twice"):
+        by_episode(twice)
+
+
+def test_detectability_and_cost_tables():
+    from lerobot_sdn.metrics import minimum_detectable_difference
+    from lerobot_sdn.reporting.tables import cost_table, detectability_lines
+
+    n = 40
+    base = paired_run("base", [0] * n, [0.1] * n)
+    sdn = paired_run("sdn_full", [1] * 12 + [0] * (n - 12), [0.1] * n, grounding_margin=0.25,
+                     stage1_changed_rate=0.375, candidate_spread=0.0312)
+    tiny = paired_run("sdn_smoothness", [1, 0], [0.1, 0.1])
+    lines = detectability_lines([base, sdn, tiny], base)
+    expected = 100 * minimum_detectable_difference(n, 12 / n)
+    assert lines[0] == (f"sdn_full vs base: 12 of 40 seeds discordant (30.0%); at that discordance the exact McNemar "
+                        f"test (alpha 0.05) detects a difference of {expected:.1f} points with 80% power")
+    assert lines[1] == ("sdn_smoothness vs base: 1 of 2 seeds discordant (50.0%); no difference is detectable with "
+                        "80% power at alpha 0.05")
+    rows = cost_table([base, sdn], {"sdn_full": 1234.4}).splitlines()
+    assert rows[2] == "| base | 1 | 4 | 9 | - | - | - | - |"
+    assert rows[3] == "| sdn_full | 8 | 4 | 9 | 0.2500 | 37.5 | 0.0312 | 1234 |"

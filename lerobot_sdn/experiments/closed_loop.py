@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
 from pathlib import Path
 
-import numpy as np
 
 CONDITIONS = ("base", "sdn_full", "sdn_grounding", "sdn_smoothness", "best_of_n_random")
 """Evaluation arms: the trained policy alone, SDN with each of its stage settings, and the random best-of-N
@@ -270,17 +268,6 @@ def eval_command(spec: EvalSpec) -> list[str]:
     if spec.condition != "base":
         argv += [f"--policy.sdn.{key}={value}" for key, value in spec.sdn_flags.items()]
     return argv
-
-
-def paired_difference(treated: Sequence[float], base: Sequence[float], z: float = 1.96) -> tuple[float, float, float]:
-    """Mean of the per-seed differences ``treated - base`` and its normal-approximation interval
-    ``mean -+ z * sd / sqrt(n)`` (same seeds, same order; at least two)."""
-    diffs = np.asarray(treated, dtype=float) - np.asarray(base, dtype=float)
-    if diffs.ndim != 1 or len(diffs) < 2:
-        raise ValueError(f"paired_difference needs two equal-length sequences of >= 2 values, got {len(diffs)}")
-    mean = float(diffs.mean())
-    half = z * float(diffs.std(ddof=1)) / np.sqrt(len(diffs))
-    return mean, mean - half, mean + half
 
 
 TRAIN_LOG_FIELDS = ("step", "loss", "lr", "updt_s", "data_s")

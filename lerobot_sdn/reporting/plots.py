@@ -1,4 +1,5 @@
-"""PNG plots of several runs: success with intervals, motion bars, latency against N, one candidate fan."""
+"""PNG plots of several runs: success with intervals, motion bars, paired motion differences, latency against N,
+one candidate fan."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ matplotlib.use("Agg")  # files only, no display
 
 import matplotlib.pyplot as plt
 
+from lerobot_sdn.reporting.paired import paired_metric
 from lerobot_sdn.reporting.runs import Run
 
 
@@ -65,6 +67,27 @@ def plot_motion(runs: Sequence[Run], path: Path) -> Path:
         axis.bar(labels, means, yerr=errors, capsize=4, color="tab:orange")
         axis.set_title(title)
         axis.tick_params(axis="x", rotation=30)
+    return _save(figure, path)
+
+
+def plot_paired(runs: Sequence[Run], reference: Run, path: Path) -> Path:
+    """Success per run with its Wilson interval; beside it the JerkRMS and ATV differences against ``reference``,
+    paired per seed, with their 95% intervals."""
+    figure, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    rates = [run.overall["pc_success"] for run in runs]
+    low = [rate - run.overall["pc_success_ci95"][0] for rate, run in zip(rates, runs, strict=True)]
+    high = [run.overall["pc_success_ci95"][1] - rate for rate, run in zip(rates, runs, strict=True)]
+    axes[0].bar([run.label for run in runs], rates, yerr=[low, high], capsize=4)
+    axes[0].set_ylabel("success % (95% Wilson CI)")
+    others = [run for run in runs if run is not reference]
+    for axis, (key, name) in zip(axes[1:], (("jerk_rms", "JerkRMS"), ("atv", "ATV")), strict=True):
+        deltas = [paired_metric(run, reference, key) or (math.nan,) * 3 for run in others]
+        axis.bar([run.label for run in others], [mean for mean, _, _ in deltas],
+                 yerr=[[mean - lo for mean, lo, _ in deltas], [hi - mean for mean, _, hi in deltas]], capsize=4)
+        axis.axhline(0.0, color="black", linewidth=0.8)
+        axis.set_ylabel(f"Δ{name} vs {reference.label} (95% CI)")
+    for axis in axes:
+        axis.tick_params(axis="x", rotation=20)
     return _save(figure, path)
 
 
@@ -128,4 +151,17 @@ def plot_candidate_fan(fan: dict[str, Any], dim: int, path: Path, title: str) ->
     axis.set_ylabel(f"action dim {dim}")
     axis.set_title(f"{title}\n{fan['space']}", fontsize=9)
     axis.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def plot_training_curve(rows: Sequence[dict[str, float]], path: Path) -> Path:
+    """Training loss (log scale) and learning rate against the step (rows of
+    :func:`lerobot_sdn.experiments.closed_loop.training_curve`)."""
+    figure, axis = plt.subplots(figsize=(7, 3.4))
+    axis.semilogy([r["step"] for r in rows], [r["loss"] for r in rows], label="loss")
+    axis.set_xlabel("step")
+    axis.set_ylabel("training loss (log)")
+    lr_axis = axis.twinx()
+    lr_axis.plot([r["step"] for r in rows], [r["lr"] for r in rows], color="tab:orange", label="lr")
+    lr_axis.set_ylabel("learning rate")
     return _save(figure, path)

@@ -41,6 +41,8 @@ class Run:
         overall: ``overall.sdn_metrics`` of ``eval_info.json`` (aggregates and the ``run`` description).
         episodes: every episode's metrics row, all tasks.
         fan: the ``sdn_candidate_fan.json`` contents, or ``None``.
+        avg_max_reward: lerobot's mean over episodes of the highest reward reached (on ALOHA the stage of the
+            task an episode got to), or ``None`` when the file lacks it.
     """
 
     label: str
@@ -49,6 +51,7 @@ class Run:
     overall: dict[str, Any]
     episodes: list[dict[str, Any]]
     fan: dict[str, Any] | None
+    avg_max_reward: float | None = None
 
     @property
     def method(self) -> str:
@@ -98,7 +101,8 @@ def load_run(folder: Path, label: str | None = None) -> Run:
     fan_path = Path(folder) / FAN_FILE
     fan = json.loads(fan_path.read_text()) if fan_path.is_file() else None
     overall = info["overall"]["sdn_metrics"]
-    return Run(label or default_label(overall), Path(folder), tasks, overall, episodes, fan)
+    return Run(label or default_label(overall), Path(folder), tasks, overall, episodes, fan,
+               info["overall"].get("avg_max_reward"))
 
 
 def pick_base(runs: list[Run], label: str | None) -> Run:

@@ -1,9 +1,11 @@
-"""Markdown tables of several runs, in the paper's layout: one row per method, one column per task."""
+"""Markdown tables of several runs: in the paper's layout (one row per method, one column per task), and paired
+seed by seed with a reference arm (the closed-loop experiment's arms, all run with the same ``--seed``)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+from lerobot_sdn.reporting.paired import paired_metric, success_pairs
 from lerobot_sdn.reporting.runs import Run
 
 
@@ -94,3 +96,70 @@ def motion_table(runs: Sequence[Run], base: Run) -> str:
         ],
         rows,
     )
+
+
+def _interval(values: tuple[float, float, float] | None, spec: str, scale: float = 1.0) -> str:
+    if values is None:
+        return "-"
+    mean, low, high = (scale * value for value in values)
+    return f"{mean:{spec}} [{low:{spec}}, {high:{spec}}]"
+
+
+def paired_table(runs: Sequence[Run], reference: Run) -> str:
+    """Success with its Wilson interval and, paired per seed with ``reference`` (see
+    :mod:`lerobot_sdn.reporting.paired`): the success difference (points, 95% interval, seeds won and lost, exact
+    McNemar p) and the JerkRMS and ATV differences of the executed actions (95% intervals)."""
+    rows = []
+    for run in runs:
+        o = run.overall
+        low, high = o["pc_success_ci95"]
+        cells = ["(reference)"] * 3
+        if run is not reference:
+            success = success_pairs(run, reference)
+            cells = [
+                f"{_interval(success.difference, '+.1f', 100.0)} (+{success.won}/-{success.lost} of "
+                f"{success.pairs}, McNemar p={success.p_value:.3g})",
+                _interval(paired_metric(run, reference, "jerk_rms"), "+.4f"),
+                _interval(paired_metric(run, reference, "atv"), "+.4f"),
+            ]
+        rows.append([run.label, str(o["n_episodes"]), f"{o['pc_success']:.1f} [{low:.1f}, {high:.1f}]", cells[0],
+                     _num(run.avg_max_reward, ".2f"), _num(o["jerk_rms"], ".4f"), cells[1], _num(o["atv"], ".4f"),
+                     cells[2]])
+    name = reference.label
+    return _table(["condition", "episodes", "success % [95% Wilson CI]",
+                   f"Δsuccess pp vs {name} [95% CI] (seeds won/lost, McNemar p)", "avg max reward", "JerkRMS",
+                   f"ΔJerkRMS vs {name} [95% CI]", "ATV", f"ΔATV vs {name} [95% CI]"], rows)
+
+
+def cost_table(runs: Sequence[Run], wall_s: dict[str, float] | None = None) -> str:
+    """Per run: candidates per step, latency per replanning step (p50, p95), SDN's diagnostics (mean grounding
+    margin, share of steps where stage 1 changed the pick, candidate spread) and, when given per label, the
+    run's wall seconds."""
+    rows = []
+    for run in runs:
+        o, latency = run.overall, run.overall["latency"] or {}
+        changed = o["stage1_changed_rate"]
+        rows.append([run.label, run.candidates, _num(latency.get("p50_ms"), ".0f"), _num(latency.get("p95_ms"), ".0f"),
+                     _num(o["grounding_margin"], ".4f"), _num(None if changed is None else 100 * changed, ".1f"),
+                     _num(o["candidate_spread"], ".4f"), _num((wall_s or {}).get(run.label), ".0f")])
+    return _table(["condition", "N", "latency p50 (ms)", "p95 (ms)", "grounding margin", "stage 1 changed the pick %",
+                   "candidate spread", "wall s"], rows)
+
+
+def detectability_lines(runs: Sequence[Run], reference: Run, power: float = 0.8, alpha: float = 0.05) -> list[str]:
+    """One sentence per run against ``reference``: the discordance observed, and the smallest success difference
+    the exact McNemar test would detect at that discordance with ``power``."""
+    lines = []
+    for run in runs:
+        if run is reference:
+            continue
+        success = success_pairs(run, reference)
+        head = (f"{run.label} vs {reference.label}: {success.won + success.lost} of {success.pairs} seeds discordant "
+                f"({100 * success.discordance:.1f}%)")
+        detectable = success.detectable_difference(power, alpha)
+        if detectable is None:
+            lines.append(f"{head}; no difference is detectable with {power:.0%} power at alpha {alpha:g}")
+        else:
+            lines.append(f"{head}; at that discordance the exact McNemar test (alpha {alpha:g}) detects a difference "
+                         f"of {100 * detectable:.1f} points with {power:.0%} power")
+    return lines

@@ -1,11 +1,12 @@
 #!/usr/bin/env python
-"""Closed-loop experiment driver: train a reduced SmolVLA, evaluate base vs SDN, tabulate (docs/closed_loop.md).
+"""Closed-loop experiment driver: train a policy from scratch (Diffusion Policy or a reduced SmolVLA), evaluate the
+arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protocol.md).
 
     run.py train --dataset DIR --out DIR --arch diffusion [--steps N] [--batch-size B] [--lr 1e-4]
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
-    run.py table --out DIR [--reference base] [--plot PNG]   # markdown table (and plot) of <DIR>/<arm>/eval_info.json
+    run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
     run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
     run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
 
@@ -33,13 +34,14 @@ from lerobot_sdn.experiments.closed_loop import (
     TrainSpec,
     checkpoint_camera,
     eval_command,
-    paired_difference,
     train_command,
     training_curve,
 )
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
-from lerobot_sdn.metrics import mcnemar_exact
+from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve
+from lerobot_sdn.reporting.runs import Run, load_run
+from lerobot_sdn.reporting.tables import cost_table, detectability_lines, paired_table
 
 MODES_FILE = "decoy_modes.json"
 
@@ -70,119 +72,34 @@ def run_logged(argv: list[str], out_dir: Path) -> float:
     return seconds
 
 
-def evaluated(out_root: Path) -> dict[str, dict]:
-    """``overall`` of ``eval_info.json`` per condition evaluated under ``out_root``, in ``CONDITIONS`` order."""
-    return {condition: json.loads((out_root / condition / "eval_info.json").read_text())["overall"]
-            for condition in CONDITIONS if (out_root / condition / "eval_info.json").exists()}
+def arm_runs(out_root: Path) -> list[Run]:
+    """The arms evaluated under ``out_root`` (``<out_root>/<arm>/eval_info.json``), in ``CONDITIONS`` order."""
+    return [load_run(out_root / arm, label=arm) for arm in CONDITIONS if (out_root / arm / "eval_info.json").exists()]
 
 
-def episodes(out_root: Path, condition: str) -> list[dict]:
-    """Per-episode metrics of one arm, in episode (= seed) order, all tasks."""
-    info = json.loads((out_root / condition / "eval_info.json").read_text())
-    rows = [row for task in info["per_task"] for row in task["metrics"]["sdn_metrics"]["per_episode"]]
-    return sorted(rows, key=lambda row: row["episode_ix"])
+def reference_run(runs: list[Run], out_root: Path, reference: str | None) -> Run:
+    """The arm named ``reference``; by default ``base`` when it ran, else the first arm."""
+    labels = [run.label for run in runs]
+    if not runs:
+        raise SystemExit(f"--out {out_root}: no <arm>/eval_info.json for any arm of {', '.join(CONDITIONS)}; "
+                         "run run.py eval first")
+    name = reference or ("base" if "base" in labels else labels[0])
+    if name not in labels:
+        raise SystemExit(f"--reference {name}: {out_root} has no {name}/eval_info.json (arms there: "
+                         f"{', '.join(labels)}); pick one of those")
+    return runs[labels.index(name)]
 
 
-def paired(base: list[dict], arm: list[dict]) -> tuple[list[dict], list[dict]]:
-    """The episodes both arms ran (same ``episode_ix``, hence the same seed), in episode order."""
-    common = sorted({row["episode_ix"] for row in base} & {row["episode_ix"] for row in arm})
-    by_base = {row["episode_ix"]: row for row in base}
-    by_arm = {row["episode_ix"]: row for row in arm}
-    return [by_base[i] for i in common], [by_arm[i] for i in common]
-
-
-def paired_delta(base: list[dict], arm: list[dict], key: str, scale: float = 1.0, digits: int = 4) -> str:
-    """``arm - base`` of ``key`` (times ``scale``; booleans count as 0/1), paired per seed over the episodes both
-    ran, with its 95% interval."""
-    base, arm = paired(base, arm)
-    mean, low, high = (scale * value for value in paired_difference(
-        [float(row[key]) for row in arm], [float(row[key]) for row in base]))
-    return f"{mean:+.{digits}f} [{low:+.{digits}f}, {high:+.{digits}f}]"
-
-
-def success_comparison(base: list[dict], arm: list[dict]) -> str:
-    """Paired success difference (points, 95% interval), seeds won / lost, exact McNemar p, over the common
-    episodes."""
-    base, arm = paired(base, arm)
-    won = sum(a["success"] and not b["success"] for a, b in zip(arm, base))
-    lost = sum(b["success"] and not a["success"] for a, b in zip(arm, base))
-    delta = paired_delta(base, arm, "success", scale=100.0, digits=1)
-    return f"{delta} (+{won}/-{lost} of {len(arm)}, McNemar p={mcnemar_exact(won, lost):.3g})"
-
-
-def table(out_root: Path, reference: str = "base") -> str:
-    """Markdown table of the conditions evaluated under ``out_root``, deltas paired per seed with ``reference``
-    (over the seeds both ran)."""
-    header = (f"| condition | episodes | success % [95% Wilson CI] | Δsuccess pp vs {reference} [95% CI] (seeds "
-              "won/lost, McNemar p) | avg max reward "
-              f"| JerkRMS | ΔJerkRMS vs {reference} [95% CI] | ATV | ΔATV vs {reference} [95% CI] | latency ms (p50) "
-              "| wall s |")
-    rows = [header, "|---|---|---|---|---|---|---|---|---|---|---|"]
-    runs = evaluated(out_root)
-    base = episodes(out_root, reference) if reference in runs else None
-    for condition, overall in runs.items():
-        metrics = overall["sdn_metrics"]
-        low, high = metrics["pc_success_ci95"]
-        wall = json.loads((out_root / condition / "run_meta.json").read_text())["wall_s"]
-        deltas = ["", "", ""]
-        if condition != reference and base is not None:
-            arm = episodes(out_root, condition)
-            deltas = [success_comparison(base, arm), paired_delta(base, arm, "jerk_rms"),
-                      paired_delta(base, arm, "atv")]
-        rows.append(
-            f"| {condition} | {metrics['n_episodes']} | {metrics['pc_success']:.1f} [{low:.1f}, {high:.1f}] | "
-            f"{deltas[0]} | {overall['avg_max_reward']:.2f} | {metrics['jerk_rms']:.4f} | {deltas[1]} | "
-            f"{metrics['atv']:.4f} | {deltas[2]} | {metrics['latency']['p50_ms']:.0f} | {wall:.0f} |"
-        )
-    return "\n".join(rows)
-
-
-def plot(out_root: Path, png: Path) -> None:
-    """Per condition: success rate with its Wilson interval; JerkRMS and ATV change against ``base``, paired
-    per seed, with their 95% intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    runs = evaluated(out_root)
-    names = list(runs)
-    success = [runs[n]["sdn_metrics"]["pc_success"] for n in names]
-    ci = [runs[n]["sdn_metrics"]["pc_success_ci95"] for n in names]
-    errors = [[s - low for s, (low, _) in zip(success, ci)], [high - s for s, (_, high) in zip(success, ci)]]
-    panels = plt.subplots(1, 3, figsize=(13, 3.4))[1]
-    panels[0].bar(names, success, yerr=errors, capsize=4)
-    panels[0].set_ylabel("success % (95% Wilson CI)")
-    base = episodes(out_root, "base")
-    arms = {n: paired(base, episodes(out_root, n)) for n in names if n != "base"}
-    for axis, key in zip(panels[1:], ("jerk_rms", "atv")):
-        deltas = [paired_difference([r[key] for r in rows], [r[key] for r in ref]) for ref, rows in arms.values()]
-        means = [mean for mean, _, _ in deltas]
-        axis.bar(list(arms), means, yerr=[[m - lo for m, lo, _ in deltas], [hi - m for m, _, hi in deltas]], capsize=4)
-        axis.axhline(0.0, color="black", linewidth=0.8)
-        axis.set_ylabel(f"Δ{'JerkRMS' if key == 'jerk_rms' else 'ATV'} vs base (95% CI)")
-    for axis in panels:
-        axis.tick_params(axis="x", rotation=20)
-    panels[0].figure.tight_layout()
-    panels[0].figure.savefig(png, dpi=110)
-
-
-def plot_curve(rows: list[dict[str, float]], png: Path) -> None:
-    """Training loss (log scale) and learning rate against the step."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    axis = plt.subplots(figsize=(7, 3.4))[1]
-    axis.semilogy([r["step"] for r in rows], [r["loss"] for r in rows], label="loss")
-    axis.set_xlabel("step")
-    axis.set_ylabel("training loss (log)")
-    lr_axis = axis.twinx()
-    lr_axis.plot([r["step"] for r in rows], [r["lr"] for r in rows], color="tab:orange", label="lr")
-    lr_axis.set_ylabel("learning rate")
-    axis.figure.tight_layout()
-    axis.figure.savefig(png, dpi=110)
+def report(out_root: Path, reference: str | None = None) -> str:
+    """The arms under ``out_root`` paired per seed with the reference arm (:func:`reference_run`): outcomes, what
+    the McNemar test could detect at the discordance observed, and costs."""
+    runs = arm_runs(out_root)
+    base = reference_run(runs, out_root, reference)
+    wall = {run.label: json.loads((run.folder / "run_meta.json").read_text())["wall_s"] for run in runs
+            if (run.folder / "run_meta.json").exists()}
+    lines = [paired_table(runs, base), "", *(f"- {line}" for line in detectability_lines(runs, base)), "",
+             cost_table(runs, wall)]
+    return "\n".join(lines)
 
 
 def run_flag(run_dir: Path, flag: str) -> str:
@@ -258,8 +175,10 @@ def main(argv: list[str] | None = None) -> None:
                           help="--policy.sdn.KEY=VALUE for the SDN conditions (default: corruption=state)")
     tab = sub.add_parser("table")
     tab.add_argument("--out", type=Path, required=True)
-    tab.add_argument("--reference", default="base", choices=CONDITIONS, help="the arm the deltas are paired with")
-    tab.add_argument("--plot", type=Path, default=None, help="also write a bar plot (success, JerkRMS) here")
+    tab.add_argument("--reference", default=None, choices=CONDITIONS,
+                     help="the arm the others are paired with (default: base when it ran, else the first arm)")
+    tab.add_argument("--plot", type=Path, default=None,
+                     help="also write a bar plot here (success; JerkRMS and ATV paired with the reference)")
     curve = sub.add_parser("curve")
     curve.add_argument("--log", type=Path, required=True, help="the training run's log (<out>.log)")
     curve.add_argument("--csv", type=Path, required=True)
@@ -289,22 +208,23 @@ def main(argv: list[str] | None = None) -> None:
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
                             policy_flags=policy_flags, height=height, width=width)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
-        print(table(args.out))
+        print(report(args.out))
     elif args.command == "curve":
         rows = training_curve(args.log.read_text(errors="replace"), args.log_freq)
         lines = [",".join(TRAIN_LOG_FIELDS)] + [",".join(str(row.get(k, "")) for k in TRAIN_LOG_FIELDS) for row in rows]
         args.csv.write_text("\n".join(lines) + "\n")
         print(f"{len(rows)} logged steps -> {args.csv}")
         if args.plot:
-            plot_curve(rows, args.plot)
+            plot_training_curve(rows, args.plot)
     elif args.command == "modes":
         summary = decoy_modes(args.run)
         (args.run / MODES_FILE).write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
     else:
-        print(table(args.out, args.reference))
+        print(report(args.out, args.reference))
         if args.plot:
-            plot(args.out, args.plot)
+            runs = arm_runs(args.out)
+            plot_paired(runs, reference_run(runs, args.out, args.reference), args.plot)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_sdn.experiments.closed_loop import CONDITIONS, EvalSpec, eval_command, paired_difference
+from lerobot_sdn.experiments.closed_loop import CONDITIONS, EvalSpec, eval_command
 
 
 def flags(condition: str) -> list[str]:
@@ -30,15 +30,6 @@ def test_arms_share_everything_but_sdn_flags():
 def test_unknown_condition_is_rejected():
     with pytest.raises(ValueError, match="condition"):
         flags("sdn_everything")
-
-
-def test_paired_difference_by_hand():
-    # diffs 1, 2, 3: mean 2, sd 1, half-width 1.96 / sqrt(3)
-    mean, low, high = paired_difference([2.0, 4.0, 6.0], [1.0, 2.0, 3.0])
-    assert mean == 2.0
-    assert abs(high - mean - 1.96 / 3**0.5) < 1e-12 and abs(mean - low - 1.96 / 3**0.5) < 1e-12
-    with pytest.raises(ValueError, match="paired_difference"):
-        paired_difference([1.0], [0.0])
 
 
 def test_policy_settings_are_the_checkpoints_unless_set_then_every_arm_gets_them():
@@ -113,3 +104,52 @@ def test_a_setting_without_a_value_is_refused_in_one_line(tmp_path, flag):
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.strip().splitlines()[-1].endswith(
         f"argument {flag}: expected KEY=VALUE, got 'num_samples'")
+
+
+def write_arm(out: Path, arm: str, successes: list[int], wall_s: float) -> None:
+    """``<out>/<arm>/eval_info.json`` and ``run_meta.json`` in the layout lerobot-eval and the runner write."""
+    import json
+
+    episodes = [{"episode_ix": i, "success": bool(s), "jerk_rms": 0.1 + 0.01 * i, "atv": 0.05} for i, s in
+                enumerate(successes)]
+    sdn = arm != "base"
+    overall = {"run": {"method": "sdn" if sdn else "base", "num_candidates": 8 if sdn else 1},
+               "n_episodes": len(successes), "pc_success": 100 * sum(successes) / len(successes),
+               "pc_success_ci95": [10.0, 90.0], "jerk_rms": 0.12, "atv": 0.05, "grounding_margin": 0.2 if sdn else None,
+               "stage1_changed_rate": 0.5 if sdn else None, "candidate_spread": 0.03 if sdn else None,
+               "latency": {"n": 4, "mean_ms": 5.0, "p50_ms": 4.0, "p95_ms": 9.0}}
+    info = {"per_task": [{"task_group": "aloha", "task_id": 0, "metrics": {
+        "successes": [bool(s) for s in successes], "sdn_metrics": {"per_episode": episodes}}}],
+        "overall": {"avg_max_reward": 2.0, "sdn_metrics": overall}}
+    (out / arm).mkdir(parents=True)
+    (out / arm / "eval_info.json").write_text(json.dumps(info))
+    (out / arm / "run_meta.json").write_text(json.dumps({"wall_s": wall_s}))
+
+
+def test_table_reports_the_arms_paired_and_refuses_a_reference_that_did_not_run(tmp_path):
+    import subprocess
+    import sys
+
+    run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    write_arm(tmp_path, "base", [0, 1, 0, 0], 100.0)
+    write_arm(tmp_path, "sdn_full", [1, 1, 0, 1], 250.0)
+
+    def table(*extra: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(run), "table", "--out", str(tmp_path), *extra],
+                              capture_output=True, text=True, timeout=120)
+
+    done = table("--plot", str(tmp_path / "arms.png"))
+    assert done.returncode == 0, done.stderr
+    outcomes = done.stdout.split("\n\n")[0].splitlines()  # the first table
+    assert [line.split(" | ")[:2] for line in outcomes[2:]] == [["| base", "4"], ["| sdn_full", "4"]]
+    assert "(+2/-0 of 4, McNemar p=0.5)" in done.stdout  # 2 * (1/2)^2
+    assert "- sdn_full vs base: 2 of 4 seeds discordant (50.0%); no difference is detectable" in done.stdout
+    assert "| sdn_full | 8 | 4 | 9 | 0.2000 | 50.0 | 0.0300 | 250 |" in done.stdout
+    assert (tmp_path / "arms.png").stat().st_size > 0
+    done = table("--reference", "sdn_grounding")
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"--reference sdn_grounding: {tmp_path} has no sdn_grounding/eval_info.json (arms there: base, sdn_full); "
+        "pick one of those")
+    done = table("--out", str(tmp_path / "nothing"))
+    assert done.returncode == 1 and done.stderr.strip().splitlines()[-1].endswith("run run.py eval first")
