@@ -132,6 +132,11 @@ class SDNConfig:
         def fail(name: str, problem: str, fix: str) -> None:
             raise SDNConfigError(f"sdn.{name}", problem, fix)
 
+        def at_least(name: str, minimum: int, fix: str) -> None:
+            value = getattr(self, name)
+            if value is not None and value < minimum:
+                fail(name, f"must be at least {minimum}, got {value}", fix)
+
         def choose(name: str, allowed: tuple[str, ...]) -> None:
             value = getattr(self, name)
             if value not in allowed:
@@ -145,9 +150,7 @@ class SDNConfig:
         if self.method == "pcd" and self.num_samples < 2:
             fail("num_samples", f"method='pcd' estimates densities over candidates: needs at least 2, got "
                  f"{self.num_samples}", "raise --policy.sdn.num_samples")
-        if self.num_samples < 1:
-            fail("num_samples", f"must be at least 1, got {self.num_samples}",
-                 "raise --policy.sdn.num_samples")
+        at_least("num_samples", 1, "raise --policy.sdn.num_samples")
         if self.uses_grounding:
             if self.num_samples < 2:
                 fail("num_samples", f"stages={self.stages!r} compares candidates: needs at least 2, got "
@@ -160,18 +163,13 @@ class SDNConfig:
         if self.uses_grounding and self.uses_smoothness and not 0 < self.top_m <= self.num_samples:
             fail("top_m", f"must be in [1, num_samples] = [1, {self.num_samples}], got {self.top_m}",
                  "lower --policy.sdn.top_m or raise --policy.sdn.num_samples")
-        if self.mask_pad_px < 0:
-            fail("mask_pad_px", f"must be >= 0, got {self.mask_pad_px}",
-                 "set --policy.sdn.mask_pad_px=0 or more")
-        if self.energy_weight < 0:
-            fail("energy_weight", f"must be >= 0, got {self.energy_weight}",
-                 "set --policy.sdn.energy_weight=0 or more")
-        self._check_adaptive(fail)
+        at_least("mask_pad_px", 0, "set --policy.sdn.mask_pad_px=0 or more")
+        at_least("energy_weight", 0, "set --policy.sdn.energy_weight=0 or more")
+        at_least("adaptive_round", 1, "set --policy.sdn.adaptive_round to a divisor of num_samples")
+        at_least("adaptive_patience", 1, "set --policy.sdn.adaptive_patience=1 or more")
         for name in ("grounding_horizon", "smoothness_horizon"):
-            value = getattr(self, name)
-            if value is not None and value < 1:
-                fail(name, f"must be positive, got {value}",
-                     f"set --policy.sdn.{name} to a number of steps, or leave it out for the default")
+            at_least(name, 1, f"set --policy.sdn.{name} to a number of steps, or leave it out for the default")
+        self._check_adaptive(fail)
 
     def check_for_policy(self, chunk_size: int, n_action_steps: int, action_dim: int | None) -> None:
         """The checks that need the policy: the method runs, horizons fit the chunk, dimension indices exist.
@@ -192,12 +190,6 @@ class SDNConfig:
                                      f"the {action_dim} action dims to score", "ignore fewer dimensions")
 
     def _check_adaptive(self, fail: Callable[[str, str, str], None]) -> None:
-        if self.adaptive_round < 1:
-            fail("adaptive_round", f"must be at least 1, got {self.adaptive_round}",
-                 "set --policy.sdn.adaptive_round to a divisor of num_samples")
-        if self.adaptive_patience < 1:
-            fail("adaptive_patience", f"must be at least 1, got {self.adaptive_patience}",
-                 "set --policy.sdn.adaptive_patience=1 or more")
         if not self.adaptive:
             return
         if self.method != "sdn":
