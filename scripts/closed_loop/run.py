@@ -55,13 +55,14 @@ def key_value(text: str) -> tuple[str, str]:
 
 
 def run_logged(argv: list[str], out_dir: Path) -> float:
-    """Run ``argv`` (log to ``<out_dir>.log``, unbuffered so that a killed run keeps its log), write
-    ``<out_dir>/run_meta.json``; return wall seconds."""
+    """Run ``argv`` (log to ``<out_dir>.log``, unbuffered so that a killed run keeps its log, with Python's
+    fault handler on so that a run killed by a native crash logs where it was), write ``<out_dir>/run_meta.json``;
+    return wall seconds."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     start = time.perf_counter()
     with open(f"{out_dir}.log", "w") as log:
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
         done = subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
     seconds = time.perf_counter() - start
     if done.returncode != 0:

@@ -153,3 +153,20 @@ def test_table_reports_the_arms_paired_and_refuses_a_reference_that_did_not_run(
         "pick one of those")
     done = table("--out", str(tmp_path / "nothing"))
     assert done.returncode == 1 and done.stderr.strip().splitlines()[-1].endswith("run run.py eval first")
+
+
+def test_a_run_killed_by_a_native_crash_logs_where_it_was(tmp_path):
+    """The first 300-episode SDN run died of a heap corruption (SIGABRT) with nothing but glibc's line in its log;
+    the runner turns on Python's fault handler, so the log also holds the Python stack of the crash."""
+    import importlib.util
+    import sys
+
+    spec = importlib.util.spec_from_file_location("closed_loop_run", Path(__file__).resolve().parents[2]
+                                                  / "scripts/closed_loop/run.py")
+    runner = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(runner)
+    crash = "import os\ndef deep_in_the_env():\n    os.abort()\ndeep_in_the_env()\n"
+    with pytest.raises(SystemExit, match="failed"):
+        runner.run_logged([sys.executable, "-c", crash], tmp_path / "arm")
+    log = (tmp_path / "arm.log").read_text()
+    assert "Fatal Python error: Aborted" in log and "deep_in_the_env" in log
