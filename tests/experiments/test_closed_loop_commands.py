@@ -170,3 +170,18 @@ def test_a_run_killed_by_a_native_crash_logs_where_it_was(tmp_path):
         runner.run_logged([sys.executable, "-c", crash], tmp_path / "arm")
     log = (tmp_path / "arm.log").read_text()
     assert "Fatal Python error: Aborted" in log and "deep_in_the_env" in log
+
+
+def test_the_env_stress_script_steps_the_segmenting_env_without_a_policy():
+    import os
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[2] / "scripts/closed_loop/stress_env.py"
+    done = subprocess.run([sys.executable, str(script), "--env-type", "aloha_fast_sdn", "--episodes", "2",
+                           "--episode-length", "3", "--height", "24", "--width", "32"], capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    assert [line.split(",")[0] for line in lines[-3:-1]] == ["episode 0 done", "episode 1 done"]
+    assert lines[-1] == "2 episodes of 3 steps without a crash"
