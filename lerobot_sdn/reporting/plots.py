@@ -26,13 +26,18 @@ def _save(figure: Any, path: Path) -> Path:
     return path
 
 
-def plot_success(runs: Sequence[Run], path: Path) -> Path:
-    """Overall success rate per run with its 95 % Wilson interval."""
-    figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(runs)), 3.5))
+def _success_bars(axis: Any, runs: Sequence[Run]) -> None:
+    """One bar per run: its overall success rate (%), the error bar its 95% Wilson interval."""
     rates = [run.overall["pc_success"] for run in runs]
     low = [rate - run.overall["pc_success_ci95"][0] for rate, run in zip(rates, runs, strict=True)]
     high = [run.overall["pc_success_ci95"][1] - rate for rate, run in zip(rates, runs, strict=True)]
     axis.bar([run.label for run in runs], rates, yerr=[low, high], capsize=4, color="tab:blue")
+
+
+def plot_success(runs: Sequence[Run], path: Path) -> Path:
+    """Overall success rate per run with its 95 % Wilson interval."""
+    figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(runs)), 3.5))
+    _success_bars(axis, runs)
     axis.set_ylabel("success (%)")
     axis.set_ylim(0, 100)
     axis.set_title("Success rate, 95% Wilson interval")
@@ -74,10 +79,7 @@ def plot_paired(runs: Sequence[Run], reference: Run, path: Path) -> Path:
     """Success per run with its Wilson interval; beside it the JerkRMS and ATV differences against ``reference``,
     paired per seed, with their 95% intervals."""
     figure, axes = plt.subplots(1, 3, figsize=(13, 3.4))
-    rates = [run.overall["pc_success"] for run in runs]
-    low = [rate - run.overall["pc_success_ci95"][0] for rate, run in zip(rates, runs, strict=True)]
-    high = [run.overall["pc_success_ci95"][1] - rate for rate, run in zip(rates, runs, strict=True)]
-    axes[0].bar([run.label for run in runs], rates, yerr=[low, high], capsize=4)
+    _success_bars(axes[0], runs)
     axes[0].set_ylabel("success % (95% Wilson CI)")
     others = [run for run in runs if run is not reference]
     for axis, (key, name) in zip(axes[1:], (("jerk_rms", "JerkRMS"), ("atv", "ATV")), strict=True):

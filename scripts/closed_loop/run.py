@@ -91,11 +91,9 @@ def reference_run(runs: list[Run], out_root: Path, reference: str | None) -> Run
     return runs[labels.index(name)]
 
 
-def report(out_root: Path, reference: str | None = None) -> str:
-    """The arms under ``out_root`` paired per seed with the reference arm (:func:`reference_run`): outcomes, what
-    the McNemar test could detect at the discordance observed, and costs."""
-    runs = arm_runs(out_root)
-    base = reference_run(runs, out_root, reference)
+def report(runs: list[Run], base: Run) -> str:
+    """``runs`` paired per seed with ``base`` (one of them): outcomes, what the McNemar test could detect at the
+    discordance observed, and costs."""
     wall = {run.label: json.loads((run.folder / "run_meta.json").read_text())["wall_s"] for run in runs
             if (run.folder / "run_meta.json").exists()}
     lines = [paired_table(runs, base), "", *(f"- {line}" for line in detectability_lines(runs, base)), "",
@@ -209,7 +207,8 @@ def main(argv: list[str] | None = None) -> None:
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
                             policy_flags=policy_flags, height=height, width=width)
             print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
-        print(report(args.out))
+        runs = arm_runs(args.out)
+        print(report(runs, reference_run(runs, args.out, None)))
     elif args.command == "curve":
         rows = training_curve(args.log.read_text(errors="replace"), args.log_freq)
         lines = [",".join(TRAIN_LOG_FIELDS)] + [",".join(str(row.get(k, "")) for k in TRAIN_LOG_FIELDS) for row in rows]
@@ -222,10 +221,11 @@ def main(argv: list[str] | None = None) -> None:
         (args.run / MODES_FILE).write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
     else:
-        print(report(args.out, args.reference))
+        runs = arm_runs(args.out)
+        base = reference_run(runs, args.out, args.reference)
+        print(report(runs, base))
         if args.plot:
-            runs = arm_runs(args.out)
-            plot_paired(runs, reference_run(runs, args.out, args.reference), args.plot)
+            plot_paired(runs, base, args.plot)
 
 
 if __name__ == "__main__":
