@@ -140,9 +140,11 @@ def mcnemar_power(pairs: int, discordance: float, difference: float, alpha: floa
         # mcnemar_exact(w, n - w) grows with min(w, n - w), so the test rejects on two tails min(w, n - w) <= c;
         # c is found on the running sum of C(n, i), the same integers mcnemar_exact divides by 2^n
         tail, c = 0, -1
-        while c + 1 < n - c - 1 and 2 * (tail + math.comb(n, c + 1)) / 2**n < alpha:
-            c += 1
-            tail += math.comb(n, c)
+        while c + 1 < n - c - 1:
+            wider = tail + math.comb(n, c + 1)
+            if 2 * wider / 2**n >= alpha:
+                break
+            tail, c = wider, c + 1
         rejected = sum(math.comb(n, w) * (win**w * (1 - win) ** (n - w) + win ** (n - w) * (1 - win) ** w)
                        for w in range(c + 1))
         power += math.comb(pairs, n) * discordance**n * (1 - discordance) ** (pairs - n) * rejected
