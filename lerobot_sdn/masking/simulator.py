@@ -16,6 +16,7 @@ from functools import partial
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
@@ -70,7 +71,14 @@ def robot_geoms(model: Any, prefix: str = ALOHA_ROBOT_PREFIX) -> list[int]:
 
 
 class AlohaSegmentation(gym.Wrapper):
-    """Adds ``sdn_segmentation.<camera>`` label images to gym-aloha's ``pixels_agent_pos`` observations."""
+    """Adds ``sdn_segmentation.<camera>`` label images to gym-aloha's ``pixels_agent_pos`` observations.
+
+    The labels come from one ``mujoco.Renderer`` per camera, kept for the env's life, with its own GL context,
+    not from dm_control's ``Physics.render(segmentation=True)``: that path builds a new scene for every call
+    and shares the GL context with the camera images, and under Mesa's llvmpipe it corrupted the heap once
+    every 55 to 199 episodes (docs/closed_loop.md, "Looking for the crash"). Both render MuJoCo's same
+    segmentation pass of the same state, so the labels are the same pixel for pixel (a test checks it).
+    """
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -86,6 +94,11 @@ class AlohaSegmentation(gym.Wrapper):
         self._object_geoms = geoms_of_bodies(model, ALOHA_TASK_OBJECTS[aloha.task])
         self._robot_geoms = robot_geoms(model)
         self._cameras = {camera: space.shape[:2] for camera, space in pixels.spaces.items()}
+        self._renderers = {}
+        for camera, (height, width) in self._cameras.items():
+            renderer = mujoco.Renderer(model.ptr, height=height, width=width)
+            renderer.enable_segmentation_rendering()
+            self._renderers[camera] = renderer
         self.observation_space = gym.spaces.Dict(
             {
                 **env.observation_space.spaces,
@@ -98,8 +111,9 @@ class AlohaSegmentation(gym.Wrapper):
 
     def labels(self, camera: str) -> np.ndarray:
         """The label image ``(1, H, W)`` of ``camera`` for the current simulator state."""
-        height, width = self._cameras[camera]
-        render = self._physics.render(height=height, width=width, camera_id=camera, segmentation=True)
+        renderer = self._renderers[camera]
+        renderer.update_scene(self._physics.data.ptr, camera=camera)
+        render = renderer.render()
         geom_ids = np.where(render[..., 1] == _MJOBJ_GEOM, render[..., 0], -1)
         return label_image(geom_ids, self._object_geoms, self._robot_geoms)[None]
 
@@ -116,6 +130,11 @@ class AlohaSegmentation(gym.Wrapper):
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
         return self._with_labels(observation), reward, terminated, truncated, info
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        super().close()
 
 
 def make_segmented_aloha(package: str, gym_id: str, gym_kwargs: dict, disable_env_checker: bool) -> gym.Env:

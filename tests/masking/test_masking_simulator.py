@@ -1,5 +1,5 @@
 """Ground-truth masks from a real gym-aloha render (MUJOCO_GL=egl), checked against the geoms'
-segmentation ids."""
+segmentation ids of dm_control's own segmentation render."""
 
 from __future__ import annotations
 
@@ -109,8 +109,16 @@ def test_aloha_labels_and_masks_match_the_object_geoms(config, objects):
                 boxes, present = masks_to_boxes(per_object)
                 assert torch.equal(mask, boxes_to_mask(boxes, present, height, width, 3) & ~robot)
 
-        observation, *_ = vector.step(np.zeros((1, 14), dtype=np.float32))
-        assert observation["sdn_segmentation.top"].shape == (1, 1, height, width)
+        # The labels follow the state step after step (the arms move, so the robot's pixels change).
+        actions = np.random.default_rng(0).uniform(-0.5, 0.5, size=(3, 1, 14)).astype(np.float32)
+        previous = labels[0, 0]
+        for action in actions:
+            observation, *_ = vector.step(action)
+            labels = observation["sdn_segmentation.top"]
+            assert labels.shape == (1, 1, height, width)
+            np.testing.assert_array_equal(labels[0, 0], _expected_labels(physics, objects, height, width))
+            assert (labels[0, 0] != previous).any()
+            previous = labels[0, 0]
         assert vector.call("task")[0] in ("insertion", "transfer_cube")
     finally:
         vector.close()
