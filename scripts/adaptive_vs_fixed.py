@@ -21,11 +21,10 @@ import statistics
 import sys
 import time
 
-import numpy as np
 import torch
 from benchmark_sdn import mid_sized_pi0, pi0_observation
 
-from lerobot_sdn.masking.simulator import ALOHA_TASK_OBJECTS, geoms_of_bodies, label_image
+from lerobot_sdn.masking.simulator import AlohaLabelRenderer
 
 IMAGE = "observation.images.top"
 TASK = "transfer_cube"
@@ -39,7 +38,7 @@ def recorded_observations(seeds: list[int], every: int, size: int) -> list[dict[
     from lerobot_sdn.envs.scripted_expert import joint_trajectory, object_poses
 
     env = make_joint_env(TASK, height=size, width=size)
-    cube = geoms_of_bodies(env.physics.model, ALOHA_TASK_OBJECTS[TASK])
+    labels = AlohaLabelRenderer(env.physics, TASK, {"top": (size, size)})
     prompt = pi0_observation()  # the benchmark's token ids, one instruction for every observation
     observations = []
     for seed in seeds:
@@ -49,15 +48,14 @@ def recorded_observations(seeds: list[int], every: int, size: int) -> list[dict[
             timestep = env.step(action)
             if step % every:
                 continue
-            render = env.physics.render(height=size, width=size, camera_id="top", segmentation=True)
-            labels = label_image(np.where(render[..., 1] == 5, render[..., 0], -1), cube, [])
             image = torch.from_numpy(timestep.observation["images"]["top"].copy()).permute(2, 0, 1)
             observations.append({
                 **{key: value for key, value in prompt.items() if key.startswith("observation.language")},
                 IMAGE: image[None].float() / 255,
                 "observation.state": torch.from_numpy(timestep.observation["qpos"]).float()[None],
-                "observation.sdn_masks.top": torch.from_numpy(labels == 1).float()[None, None],
+                "observation.sdn_masks.top": torch.from_numpy(labels("top") == 1).float()[None, None],
             })
+    labels.close()
     return observations
 
 

@@ -10,7 +10,7 @@ masking step with ``--policy.sdn.masking.source=simulator`` turns it into the fi
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -70,35 +70,57 @@ def robot_geoms(model: Any, prefix: str = ALOHA_ROBOT_PREFIX) -> list[int]:
     ]
 
 
-class AlohaSegmentation(gym.Wrapper):
-    """Adds ``sdn_segmentation.<camera>`` label images to gym-aloha's ``pixels_agent_pos`` observations.
+class AlohaLabelRenderer:
+    """Label images (:func:`label_image`: task objects 1..K, robot ``ROBOT_LABEL``) of a gym-aloha task at named
+    cameras, rendered from the current state of its dm_control ``physics``.
 
-    The labels come from one ``mujoco.Renderer`` per camera, kept for the env's life, with its own GL context,
-    not from dm_control's ``Physics.render(segmentation=True)``: that path builds a new scene for every call
-    and shares the GL context with the camera images, and under Mesa's llvmpipe it corrupted the heap once
-    every 55 to 199 episodes (docs/closed_loop.md, "Looking for the crash"). Both render MuJoCo's same
-    segmentation pass of the same state, so the labels are the same pixel for pixel (a test checks it).
+    One ``mujoco.Renderer`` per camera, kept for the renderer's life, with its own GL context, instead of
+    dm_control's ``Physics.render(segmentation=True)``: that path builds a new camera and scene for every call and
+    shares the GL context with the camera images, and under Mesa's llvmpipe it corrupted the heap once every 55
+    to 199 episodes (docs/closed_loop.md, "Looking for the crash"). Both run MuJoCo's same segmentation pass on
+    the same state, so the labels are the same pixel for pixel (a test compares them).
     """
+
+    def __init__(self, physics: Any, task: str, cameras: Mapping[str, tuple[int, int]]) -> None:
+        """``cameras``: camera name -> (height, width) of its label image."""
+        if task not in ALOHA_TASK_OBJECTS:
+            raise ValueError(
+                f"no task objects known for gym-aloha task {task!r}; known: {sorted(ALOHA_TASK_OBJECTS)}"
+            )
+        self._physics = physics
+        model = physics.model
+        self._object_geoms = geoms_of_bodies(model, ALOHA_TASK_OBJECTS[task])
+        self._robot_geoms = robot_geoms(model)
+        self._renderers = {}
+        for camera, (height, width) in cameras.items():
+            renderer = mujoco.Renderer(model.ptr, height=height, width=width)
+            renderer.enable_segmentation_rendering()
+            self._renderers[camera] = renderer
+
+    def __call__(self, camera: str) -> np.ndarray:
+        """The uint8 label image ``(H, W)`` of ``camera`` for the physics' current state."""
+        renderer = self._renderers[camera]
+        renderer.update_scene(self._physics.data.ptr, camera=camera)
+        render = renderer.render()
+        geom_ids = np.where(render[..., 1] == _MJOBJ_GEOM, render[..., 0], -1)
+        return label_image(geom_ids, self._object_geoms, self._robot_geoms)
+
+    def close(self) -> None:
+        """Frees the GL contexts (idempotent)."""
+        for renderer in self._renderers.values():
+            renderer.close()
+
+
+class AlohaSegmentation(gym.Wrapper):
+    """Adds ``sdn_segmentation.<camera>`` label images to gym-aloha's ``pixels_agent_pos`` observations."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         aloha = env.unwrapped
-        if aloha.task not in ALOHA_TASK_OBJECTS:
-            raise ValueError(
-                f"no task objects known for gym-aloha task {aloha.task!r}; known: "
-                f"{sorted(ALOHA_TASK_OBJECTS)}"
-            )
         pixels = env.observation_space["pixels"]
-        self._physics = aloha._env.physics  # noqa: SLF001 - gym-aloha exposes its dm_control env only there
-        model = self._physics.model
-        self._object_geoms = geoms_of_bodies(model, ALOHA_TASK_OBJECTS[aloha.task])
-        self._robot_geoms = robot_geoms(model)
         self._cameras = {camera: space.shape[:2] for camera, space in pixels.spaces.items()}
-        self._renderers = {}
-        for camera, (height, width) in self._cameras.items():
-            renderer = mujoco.Renderer(model.ptr, height=height, width=width)
-            renderer.enable_segmentation_rendering()
-            self._renderers[camera] = renderer
+        # gym-aloha exposes its dm_control env only as a private attribute
+        self._labels = AlohaLabelRenderer(aloha._env.physics, aloha.task, self._cameras)  # noqa: SLF001
         self.observation_space = gym.spaces.Dict(
             {
                 **env.observation_space.spaces,
@@ -109,18 +131,10 @@ class AlohaSegmentation(gym.Wrapper):
             }
         )
 
-    def labels(self, camera: str) -> np.ndarray:
-        """The label image ``(1, H, W)`` of ``camera`` for the current simulator state."""
-        renderer = self._renderers[camera]
-        renderer.update_scene(self._physics.data.ptr, camera=camera)
-        render = renderer.render()
-        geom_ids = np.where(render[..., 1] == _MJOBJ_GEOM, render[..., 0], -1)
-        return label_image(geom_ids, self._object_geoms, self._robot_geoms)[None]
-
     def _with_labels(self, observation: dict) -> dict:
         return {
             **observation,
-            **{f"{SEGMENTATION_FIELD}.{camera}": self.labels(camera) for camera in self._cameras},
+            **{f"{SEGMENTATION_FIELD}.{camera}": self._labels(camera)[None] for camera in self._cameras},
         }
 
     def reset(self, **kwargs):
@@ -132,8 +146,7 @@ class AlohaSegmentation(gym.Wrapper):
         return self._with_labels(observation), reward, terminated, truncated, info
 
     def close(self) -> None:
-        for renderer in self._renderers.values():
-            renderer.close()
+        self._labels.close()
         super().close()
 
 

@@ -15,7 +15,13 @@ from lerobot.processor import TransitionKey
 
 from lerobot_sdn.masking import MASKS_MISSING_KEY, MaskingConfig, ObjectMaskingStep
 from lerobot_sdn.masking.geometry import boxes_to_mask, dilate, masks_to_boxes
-from lerobot_sdn.masking.simulator import AlohaFastSdnEnv, AlohaSdnEnv, label_image, make_segmented_aloha
+from lerobot_sdn.masking.simulator import (
+    AlohaFastSdnEnv,
+    AlohaLabelRenderer,
+    AlohaSdnEnv,
+    label_image,
+    make_segmented_aloha,
+)
 
 pytest.importorskip("gym_aloha")
 
@@ -47,6 +53,14 @@ def _expected_labels(physics, object_geom_names, height, width):
     for index, group in enumerate(object_geom_names):
         labels[np.isin(geom_names, group)] = index + 1
     return labels
+
+
+def test_label_renderer_refuses_a_task_without_known_objects():
+    from lerobot_sdn.envs.aloha_fast import load_physics_without_shadows
+
+    physics = load_physics_without_shadows("bimanual_viperx_transfer_cube.xml")
+    with pytest.raises(ValueError, match="no task objects known for gym-aloha task 'stack_cubes'; known: "):
+        AlohaLabelRenderer(physics, "stack_cubes", {"top": (48, 64)})
 
 
 INSERTION = [["red_peg"], ["socket-1", "socket-2", "socket-3", "socket-4", "pin"]]
