@@ -182,6 +182,44 @@ def train_command(spec: TrainSpec) -> list[str]:
     ]
 
 
+def resume_command(output_dir: Path) -> list[str]:
+    """``lerobot-train`` argv that resumes the run in ``output_dir`` from its last checkpoint (weights, optimizer,
+    schedule and data order restored) up to the run's own ``--steps``."""
+    config = Path(output_dir) / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    if not config.exists():
+        raise FileNotFoundError(f"{config}: no checkpoint to resume from; start the run with run.py train")
+    return [console_script("lerobot-train"), f"--config_path={config}", "--resume=true"]
+
+
+VIDEO_ENCODING = {"vcodec": "h264", "pix_fmt": "yuv444p", "crf": "10"}
+"""The camera's encoding when a recorded PNG dataset becomes a video one. From PNG frames lerobot 0.6.1 loads the
+image of every step of the 64-action horizon for each sample (345 ms a sample here), from mp4 27 ms; h264 yuv444p at crf 10 keeps the ~6-pixel cube within
+~2/255 of the PNG frames, where lerobot's default AV1 yuv420 crf 30 smears it by 11-20/255."""
+
+
+def video_command(png_root: Path, video_root: Path, repo_id: str = "local/aloha_scripted",
+                  num_workers: int = 1) -> list[str]:
+    """``lerobot-edit-dataset`` argv that writes ``png_root``'s episodes to ``video_root`` with the camera as mp4."""
+    return [
+        console_script("lerobot-edit-dataset"),
+        f"--repo_id={repo_id}",
+        f"--root={png_root}",
+        f"--new_repo_id={repo_id}_mp4",
+        f"--new_root={video_root}",
+        "--operation.type=convert_image_to_video",
+        f"--operation.num_workers={num_workers}",
+        *(f"--operation.rgb_encoder.{key}={value}" for key, value in VIDEO_ENCODING.items()),
+    ]
+
+
+def with_dropped_stats(converted: dict, source: dict) -> dict:
+    """``converted``'s ``meta/stats.json`` with the entries it lacks taken from the PNG dataset's (``source``).
+
+    lerobot 0.6.1's image-to-video conversion writes the stats without the camera's entry, and lerobot-train then
+    fails with a KeyError; the frames are the same, so the PNG dataset's statistics stand for them."""
+    return {**converted, **{key: value for key, value in source.items() if key not in converted}}
+
+
 @dataclass
 class EvalSpec:
     """One lerobot-eval run of a checkpoint on the fast ALOHA env."""

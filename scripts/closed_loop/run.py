@@ -7,6 +7,8 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
+    run.py resume --out DIR        # a train run, on from its last checkpoint (log DIR.leg<N>.log)
+    run.py video --dataset PNG_DIR --out MP4_DIR   # a recorded dataset with the camera as h264 yuv444p mp4
     run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
     run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
 
@@ -28,14 +30,18 @@ from pathlib import Path
 from lerobot_sdn.experiments.closed_loop import (
     CONDITIONS,
     TRAIN_LOG_FIELDS,
+    VIDEO_ENCODING,
     DiffusionArch,
     EvalSpec,
     SmolVLAArch,
     TrainSpec,
     checkpoint_camera,
     eval_command,
+    resume_command,
     train_command,
     training_curve,
+    video_command,
+    with_dropped_stats,
 )
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
@@ -54,14 +60,14 @@ def key_value(text: str) -> tuple[str, str]:
     return key, value
 
 
-def run_logged(argv: list[str], out_dir: Path) -> float:
-    """Run ``argv`` (log to ``<out_dir>.log``, unbuffered so that a killed run keeps its log, with Python's
-    fault handler on so that a run killed by a native crash logs where it was), write ``<out_dir>/run_meta.json``;
-    return wall seconds."""
+def run_logged(argv: list[str], out_dir: Path, leg: str = "") -> float:
+    """Run ``argv`` (log to ``<out_dir><leg>.log``, unbuffered so that a killed run keeps its log, with Python's
+    fault handler on so that a run killed by a native crash logs where it was), write
+    ``<out_dir>/run_meta<leg>.json``; return wall seconds."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     start = time.perf_counter()
-    with open(f"{out_dir}.log", "w") as log:
+    with open(f"{out_dir}{leg}.log", "w") as log:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
         done = subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
     seconds = time.perf_counter() - start
@@ -69,8 +75,25 @@ def run_logged(argv: list[str], out_dir: Path) -> float:
         raise SystemExit(f"{argv[0]} failed ({done.returncode}); see {out_dir}.log")
     meta = {"argv": argv, "wall_s": round(seconds, 1), "started_utc": started, "host": platform.node(),
             "cpus": os.cpu_count(), "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
-    (out_dir / "run_meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    (out_dir / f"run_meta{leg}.json").write_text(json.dumps(meta, indent=2) + "\n")
     return seconds
+
+
+def next_leg(out_dir: Path) -> str:
+    """The suffix of a resumed training run's next leg: ``.leg2`` after the first run, then ``.leg3``, ..."""
+    legs = [int(path.name.removesuffix(".log").rsplit(".leg", 1)[1])
+            for path in out_dir.parent.glob(f"{out_dir.name}.leg*.log")]
+    return f".leg{max(legs, default=1) + 1}"
+
+
+def to_video(png_root: Path, video_root: Path) -> None:
+    """``png_root`` with the camera as mp4 (``VIDEO_ENCODING``) in ``video_root``, its dropped stats restored."""
+    if video_root.exists():
+        raise SystemExit(f"--out {video_root}: exists; remove it or choose another folder")
+    run_logged(video_command(png_root, video_root), video_root)
+    stats = [root / "meta" / "stats.json" for root in (video_root, png_root)]
+    converted, source = (json.loads(path.read_text()) for path in stats)
+    stats[0].write_text(json.dumps(with_dropped_stats(converted, source), indent=4) + "\n")
 
 
 def arm_runs(out_root: Path) -> list[Run]:
@@ -155,6 +178,11 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--warmup-steps", type=int, default=TrainSpec.warmup_steps)
     train.add_argument("--init-checkpoint", type=Path, default=None,
                        help="start from this .../pretrained_model instead of random weights")
+    resume = sub.add_parser("resume")
+    resume.add_argument("--out", type=Path, required=True, help="a run.py train --out folder")
+    video = sub.add_parser("video")
+    video.add_argument("--dataset", type=Path, required=True, help="a dataset recorded with PNG frames")
+    video.add_argument("--out", type=Path, required=True, help="the video dataset to write (must not exist)")
     evaluate = sub.add_parser("eval")
     evaluate.add_argument("--checkpoint", type=Path, required=True)
     evaluate.add_argument("--out", type=Path, required=True, help="one sub-folder per condition")
@@ -195,6 +223,16 @@ def main(argv: list[str] | None = None) -> None:
                          save_freq=args.save_freq, lr=args.lr, warmup_steps=args.warmup_steps,
                          init_checkpoint=args.init_checkpoint)
         print(f"trained in {run_logged(train_command(spec), args.out):.0f} s -> {args.out}")
+    elif args.command == "resume":
+        try:
+            argv = resume_command(args.out)
+        except FileNotFoundError as missing:
+            raise SystemExit(f"--out: {missing}") from None
+        leg = next_leg(args.out)
+        print(f"{leg[1:]} trained in {run_logged(argv, args.out, leg):.0f} s -> {args.out}")
+    elif args.command == "video":
+        to_video(args.dataset, args.out)
+        print(f"{args.dataset} -> {args.out} (camera as {VIDEO_ENCODING['vcodec']} {VIDEO_ENCODING['pix_fmt']} mp4)")
     elif args.command == "eval":
         sdn_flags = dict(args.sdn) or {"corruption": "state"}
         policy_flags = dict(args.policy)

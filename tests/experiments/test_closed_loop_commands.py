@@ -185,3 +185,37 @@ def test_the_env_stress_script_steps_the_segmenting_env_without_a_policy():
     lines = done.stdout.splitlines()
     assert [line.split(",")[0] for line in lines[-3:-1]] == ["episode 0 done", "episode 1 done"]
     assert lines[-1] == "2 episodes of 3 steps without a crash"
+
+
+def test_resume_reruns_the_runs_own_config_and_refuses_a_run_without_a_checkpoint(tmp_path):
+    import subprocess
+    import sys
+
+    from lerobot_sdn.experiments.closed_loop import resume_command
+
+    config = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    config.parent.mkdir(parents=True)
+    config.write_text("{}")
+    argv = resume_command(tmp_path / "run")
+    assert argv[0].endswith("lerobot-train") and argv[1:] == [f"--config_path={config}", "--resume=true"]
+    script = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    done = subprocess.run([sys.executable, str(script), "resume", "--out", str(tmp_path / "fresh")],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"--out: {tmp_path}/fresh/checkpoints/last/pretrained_model/train_config.json: no checkpoint to resume "
+        "from; start the run with run.py train")
+
+
+def test_video_conversion_keeps_the_cube_sharp_and_restores_the_stats_it_drops():
+    from lerobot_sdn.experiments.closed_loop import video_command, with_dropped_stats
+
+    argv = video_command(Path("png"), Path("mp4"))
+    assert argv[0].endswith("lerobot-edit-dataset") and "--operation.type=convert_image_to_video" in argv
+    assert {"--root=png", "--new_root=mp4", "--operation.rgb_encoder.vcodec=h264",
+            "--operation.rgb_encoder.pix_fmt=yuv444p", "--operation.rgb_encoder.crf=10"} <= set(argv)
+    camera = {"mean": [[[0.5]]], "count": [80]}
+    converted = {"action": {"mean": [1.0]}, "observation.state": {"mean": [2.0]}}
+    source = {"action": {"mean": [9.0]}, "observation.state": {"mean": [9.0]}, "observation.images.top": camera}
+    assert with_dropped_stats(converted, source) == {**converted, "observation.images.top": camera}
+    assert with_dropped_stats(source, converted) == source
