@@ -16,7 +16,6 @@ from functools import partial
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
@@ -83,6 +82,8 @@ class AlohaLabelRenderer:
 
     def __init__(self, physics: Any, task: str, cameras: Mapping[str, tuple[int, int]]) -> None:
         """``cameras``: camera name -> (height, width) of its label image."""
+        import mujoco  # here, not at the top: every lerobot command imports the plugin, and only envs need MuJoCo
+
         if task not in ALOHA_TASK_OBJECTS:
             raise ValueError(
                 f"no task objects known for gym-aloha task {task!r}; known: {sorted(ALOHA_TASK_OBJECTS)}"
