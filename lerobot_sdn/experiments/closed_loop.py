@@ -193,8 +193,9 @@ def resume_command(output_dir: Path) -> list[str]:
 
 VIDEO_ENCODING = {"vcodec": "h264", "pix_fmt": "yuv444p", "crf": "10"}
 """The camera's encoding when a recorded PNG dataset becomes a video one. From PNG frames lerobot 0.6.1 loads the
-image of every step of the 64-action horizon for each sample (345 ms a sample here), from mp4 27 ms; h264 yuv444p at crf 10 keeps the ~6-pixel cube within
-~2/255 of the PNG frames, where lerobot's default AV1 yuv420 crf 30 smears it by 11-20/255."""
+image of every step of the 64-action horizon for each sample (345 ms a sample here), from mp4 27 ms; h264
+yuv444p at crf 10 keeps the ~6-pixel cube within ~2/255 of the PNG frames, where lerobot's default AV1 yuv420
+crf 30 smears it by 11-20/255."""
 
 
 def video_command(png_root: Path, video_root: Path, repo_id: str = "local/aloha_scripted",

@@ -67,12 +67,13 @@ def run_logged(argv: list[str], out_dir: Path, leg: str = "") -> float:
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     start = time.perf_counter()
-    with open(f"{out_dir}{leg}.log", "w") as log:
+    log_path = f"{out_dir}{leg}.log"
+    with open(log_path, "w") as log:
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONFAULTHANDLER": "1"}
         done = subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
     seconds = time.perf_counter() - start
     if done.returncode != 0:
-        raise SystemExit(f"{argv[0]} failed ({done.returncode}); see {out_dir}.log")
+        raise SystemExit(f"{argv[0]} failed ({done.returncode}); see {log_path}")
     meta = {"argv": argv, "wall_s": round(seconds, 1), "started_utc": started, "host": platform.node(),
             "cpus": os.cpu_count(), "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
     (out_dir / f"run_meta{leg}.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -91,9 +92,10 @@ def to_video(png_root: Path, video_root: Path) -> None:
     if video_root.exists():
         raise SystemExit(f"--out {video_root}: exists; remove it or choose another folder")
     run_logged(video_command(png_root, video_root), video_root)
-    stats = [root / "meta" / "stats.json" for root in (video_root, png_root)]
-    converted, source = (json.loads(path.read_text()) for path in stats)
-    stats[0].write_text(json.dumps(with_dropped_stats(converted, source), indent=4) + "\n")
+    converted = video_root / "meta" / "stats.json"
+    source = json.loads((png_root / "meta" / "stats.json").read_text())
+    restored = with_dropped_stats(json.loads(converted.read_text()), source)
+    converted.write_text(json.dumps(restored, indent=4) + "\n")
 
 
 def arm_runs(out_root: Path) -> list[Run]:

@@ -207,7 +207,7 @@ def test_resume_reruns_the_runs_own_config_and_refuses_a_run_without_a_checkpoin
         "from; start the run with run.py train")
 
 
-def test_video_conversion_keeps_the_cube_sharp_and_restores_the_stats_it_drops():
+def test_video_conversion_asks_for_h264_yuv444p_crf10_and_restores_the_stats_it_drops():
     from lerobot_sdn.experiments.closed_loop import video_command, with_dropped_stats
 
     argv = video_command(Path("png"), Path("mp4"))
