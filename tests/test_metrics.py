@@ -87,6 +87,7 @@ def test_episodes_of_a_hand_rollout():
     )
     assert (first.grounding_margin, first.stage1_changed_rate, first.candidate_spread) == (1.0, 1.0, 0.5)
     assert second.n_replans == 2 and second.latency_ms == pytest.approx(20.0)
+    assert first.replan_ms == pytest.approx([10.0]) and second.replan_ms == pytest.approx([10.0, 30.0])
     assert second.jerk_rms == pytest.approx(math.sqrt((6**2 + 6**2) / 2))  # cubes: third difference 6
     assert second.jerk_rms_per_s3 == pytest.approx(second.jerk_rms * 1000)
     assert (second.grounding_margin, second.stage1_changed_rate, second.candidate_spread) == (4.0, 0.5, 0.8)

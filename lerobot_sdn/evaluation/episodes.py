@@ -35,6 +35,8 @@ class EpisodeMetrics:
         jerk_rms_per_s3, atv_per_s: the same per second (``None`` when the env declares no fps).
         n_replans: chunks computed during the episode.
         latency_ms: mean ``select_action`` time of those replanning steps.
+        replan_ms: each of those times, in order (with batch size 1 they pool exactly across runs evaluated in
+            parts, :mod:`lerobot_sdn.reporting.merge`).
         grounding_margin, stage1_changed_rate, candidate_spread: means over the episode's replanning steps.
         mean_candidates: candidates sampled per replanning step (per observation), over the episode's steps;
             below ``num_samples`` only with adaptive N.
@@ -48,6 +50,7 @@ class EpisodeMetrics:
     atv_per_s: float | None
     n_replans: int | None = None
     latency_ms: float | None = None
+    replan_ms: list[float] | None = None
     grounding_margin: float | None = None
     stage1_changed_rate: float | None = None
     candidate_spread: float | None = None
@@ -93,7 +96,8 @@ def episodes_from_rollout(
 
 def _add_replans(episode: EpisodeMetrics, replans: list[ReplanRecord], env: int) -> None:
     episode.n_replans = len(replans)
-    episode.latency_ms = mean_of([r.seconds * 1000 for r in replans])
+    episode.replan_ms = [r.seconds * 1000 for r in replans]
+    episode.latency_ms = mean_of(episode.replan_ms)
     episode.mean_candidates = mean_of([r.candidates for r in replans])
     chosen = [r.diagnostics for r in replans if r.diagnostics is not None]
     episode.grounding_margin = mean_of([d.grounding_margin[env] for d in chosen])
