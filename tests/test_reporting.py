@@ -2,6 +2,7 @@
 table and the plots; the tables against hand values."""
 
 import json
+import re
 from pathlib import Path
 
 import matplotlib.image
@@ -9,6 +10,7 @@ import pytest
 from compare_runs import main as compare_runs
 from test_cli_eval import run_eval
 
+from lerobot_sdn.reporting.merge import Part, merge_infos, merged_candidate_lines
 from lerobot_sdn.reporting.runs import Run, TaskResult, default_label, load_run, pick_base
 from lerobot_sdn.reporting.tables import mean_success, motion_table, success_table
 
@@ -192,3 +194,73 @@ def test_detectability_and_cost_tables():
     rows = cost_table([base, sdn], {"sdn_full": 1234.4}).splitlines()
     assert rows[2] == "| base | 1 | 4 | 9 | - | - | - | - |"
     assert rows[3] == "| sdn_full | 8 | 4 | 9 | 0.2500 | 37.5 | 0.0312 | 1234 |"
+
+
+def test_one_part_merges_into_the_run_lerobot_eval_wrote(eval_folders):
+    """A real run (batch size 1) merged alone gives back every aggregate the hook wrote, latency included: the
+    pooled replan_ms are exactly the steps the hook timed."""
+    info = json.loads((eval_folders["base"][0] / "eval_info.json").read_text())
+    merged = merge_infos([Part("base", 7, info)])
+    assert merged["overall"]["sdn_metrics"] == info["overall"]["sdn_metrics"]
+    assert merged["per_group"]["aloha"]["sdn_metrics"] == info["per_group"]["aloha"]["sdn_metrics"]
+    for key in ("pc_success", "n_episodes", "avg_sum_reward", "avg_max_reward"):
+        assert merged["overall"][key] == pytest.approx(info["overall"][key])
+    assert merged["overall"]["parts"] == [{"seed": 7, "n_episodes": 1}]
+
+
+def hand_part(name, seed, successes, replan_ms, sums, batch_size=1, method="sdn"):
+    rows = [{"episode_ix": i, "n_steps": 10 + i, "jerk_rms": 0.1 * (i + 1), "jerk_rms_per_s3": None, "atv": 1.0,
+             "atv_per_s": None, "n_replans": len(ms), "latency_ms": sum(ms) / len(ms), "replan_ms": ms,
+             "grounding_margin": None, "stage1_changed_rate": None, "candidate_spread": None,
+             "mean_candidates": 8.0, "success": bool(s)} for i, (s, ms) in enumerate(zip(successes, replan_ms))]
+    run = {"policy_type": "diffusion", "method": method, "num_candidates": 8, "adaptive": False,
+           "n_action_steps": 8, "batch_size": batch_size, "fps": 50, "policy_metrics": True}
+    metrics = {"sum_rewards": sums, "max_rewards": [4.0 * s for s in successes], "successes": successes,
+               "video_paths": [f"{name}/0.mp4"], "predicted_video_paths": [],
+               "sdn_metrics": {"per_episode": rows}}
+    return Part(name, seed, {"per_task": [{"task_group": "aloha", "task_id": 0, "metrics": metrics}],
+                             "overall": {"eval_s": 10.0 * len(successes), "sdn_metrics": {"run": run}}})
+
+
+def test_parts_join_in_seed_order_and_aggregate_by_hand():
+    late = hand_part("b", 102, [False, True, True], [[40.0], [50.0, 60.0], [70.0]], [0.0, 5.0, 7.0])
+    early = hand_part("a", 100, [True, False], [[10.0, 20.0], [30.0]], [6.0, 1.0])
+    merged = merge_infos([late, early])
+    rows = merged["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"]
+    assert [row["episode_ix"] for row in rows] == [0, 1, 2, 3, 4]
+    assert [row["n_steps"] for row in rows] == [10, 11, 10, 11, 12]  # a's two, then b's three
+    assert merged["per_task"][0]["metrics"]["successes"] == [True, False, False, True, True]
+    overall = merged["overall"]
+    assert (overall["n_episodes"], overall["pc_success"], overall["avg_sum_reward"]) == (5, 60.0, 19.0 / 5)
+    assert overall["avg_max_reward"] == pytest.approx(12.0 / 5)
+    assert (overall["eval_s"], overall["eval_ep_s"]) == (50.0, 10.0)
+    assert overall["video_paths"] == ["a/0.mp4", "b/0.mp4"]
+    assert overall["parts"] == [{"seed": 100, "n_episodes": 2}, {"seed": 102, "n_episodes": 3}]
+    sdn = overall["sdn_metrics"]
+    assert (sdn["n_successes"], sdn["jerk_rms"]) == (3, pytest.approx((0.1 + 0.2 + 0.1 + 0.2 + 0.3) / 5))
+    assert sdn["latency"] == {"n": 7, "mean_ms": pytest.approx(40.0), "p50_ms": pytest.approx(40.0),
+                              "p95_ms": pytest.approx(67.0)}  # 10..70: 95% lies at 6 * 0.95 = 5.7 gaps
+    assert sdn["run"]["method"] == "sdn" and merged["per_group"]["aloha"]["n_episodes"] == 5
+    lines = {"a": [{"episode_ix": 1, "step": 0}], "b": [{"episode_ix": 0, "step": 0}, {"episode_ix": 2, "step": 8}]}
+    assert [line["episode_ix"] for line in merged_candidate_lines([late, early], lambda p: lines[p.name])] == [1, 2, 4]
+
+
+@pytest.mark.parametrize("second, message", [
+    (dict(seed=103), "b starts at seed 103, but a covers seeds 100-101: parts must tile one range (the next one "
+                     "starts at --seed 102)"),
+    (dict(seed=101), "b starts at seed 101, but a covers seeds 100-101"),
+    (dict(method="base"), "merge parts of one run"),
+    (dict(batch_size=2), "b ran with batch size 2: its replanning steps are shared by several episodes"),
+])
+def test_parts_that_do_not_make_one_run_are_refused(second, message):
+    first = hand_part("a", 100, [True, False], [[10.0], [30.0]], [1.0, 0.0])
+    other = hand_part("b", **{"seed": 102, **second}, successes=[True], replan_ms=[[5.0]], sums=[1.0])
+    with pytest.raises(ValueError, match=re.escape(message)):
+        merge_infos([first, other])
+
+
+def test_a_part_without_replan_times_is_refused():
+    old = hand_part("old", 100, [True], [[10.0]], [1.0])
+    del old.info["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"][0]["replan_ms"]
+    with pytest.raises(ValueError, match="old: its episodes have no replan_ms"):
+        merge_infos([old])

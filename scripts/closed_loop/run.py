@@ -6,6 +6,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
+    run.py merge --parts DIR DIR ... --out DIR   # one arm evaluated in parts on consecutive seeds, as one run
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
     run.py resume --out DIR        # a train run, on from its last checkpoint (log DIR.leg<N>.log)
     run.py video --dataset PNG_DIR --out MP4_DIR   # a recorded dataset with the camera as h264 yuv444p mp4
@@ -22,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -43,8 +45,9 @@ from lerobot_sdn.experiments.closed_loop import (
     video_command,
     with_dropped_stats,
 )
-from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
+from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE, FAN_FILE
 from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
+from lerobot_sdn.reporting.merge import Part, merge_infos, merged_candidate_lines
 from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve
 from lerobot_sdn.reporting.runs import Run, load_run
 from lerobot_sdn.reporting.tables import cost_table, detectability_lines, paired_table
@@ -135,6 +138,57 @@ def run_flag(run_dir: Path, flag: str) -> str:
     return values[-1]
 
 
+def with_flags(argv: list[str], flags: dict[str, str]) -> list[str]:
+    """``argv`` with each ``flag=`` argument's value replaced by ``flags[flag]``."""
+    return [f"{arg.split('=', 1)[0]}={flags[arg.split('=', 1)[0]]}" if arg.split("=", 1)[0] in flags else arg
+            for arg in argv]
+
+
+def merge_run(part_dirs: list[Path], out: Path) -> dict:
+    """Write the run that ``part_dirs`` (one arm on consecutive seed ranges) make together into ``out``
+    (:mod:`lerobot_sdn.reporting.merge`): ``eval_info.json``, the candidates when every part recorded them, the
+    first part's candidate fan, and ``run_meta.json`` whose ``argv`` is the one lerobot-eval call the parts stand
+    for, with each part's own metadata under ``parts``. Returns the merged ``overall``."""
+    if out.exists():
+        raise SystemExit(f"--out {out}: exists; remove it or choose another folder")
+    for folder in part_dirs:
+        for name in ("eval_info.json", "run_meta.json"):
+            if not (folder / name).is_file():
+                raise SystemExit(f"--parts: {folder / name} does not exist; pass run.py eval's <out>/<arm> folders")
+    parts = [Part(str(folder), int(run_flag(folder, "--seed")), json.loads((folder / "eval_info.json").read_text()))
+             for folder in part_dirs]
+    folder_of = {id(part): folder for part, folder in zip(parts, part_dirs)}
+    recorded = [(folder / CANDIDATES_FILE).is_file() for folder in part_dirs]
+    if any(recorded) and not all(recorded):
+        missing = [str(folder) for folder, has in zip(part_dirs, recorded) if not has]
+        raise SystemExit(f"--parts: {', '.join(missing)} recorded no {CANDIDATES_FILE} but the other parts did; "
+                         "evaluate every part with the same --sdn flags")
+    try:
+        info = merge_infos(parts)
+    except ValueError as error:
+        raise SystemExit(f"--parts: {error}") from None
+    out.mkdir(parents=True)
+    (out / "eval_info.json").write_text(json.dumps(info, indent=2) + "\n")
+    if all(recorded):
+        def lines_of(part: Part):
+            with open(folder_of[id(part)] / CANDIDATES_FILE) as lines:
+                yield from (json.loads(line) for line in lines)
+
+        with open(out / CANDIDATES_FILE, "w") as merged:
+            merged.writelines(json.dumps(line) + "\n" for line in merged_candidate_lines(parts, lines_of))
+    if (part_dirs[0] / FAN_FILE).is_file():
+        shutil.copy(part_dirs[0] / FAN_FILE, out / FAN_FILE)
+    metas = {folder: json.loads((folder / "run_meta.json").read_text()) for folder in part_dirs}
+    first = min(parts, key=lambda part: part.seed)
+    meta = metas[folder_of[id(first)]]
+    argv = with_flags(meta["argv"], {"--seed": str(first.seed), "--output_dir": str(out),
+                                     "--eval.n_episodes": str(info["overall"]["n_episodes"])})
+    merged_meta = {**meta, "argv": argv, "wall_s": round(sum(m["wall_s"] for m in metas.values()), 1),
+                   "parts": [{"folder": str(folder), **m} for folder, m in metas.items()]}
+    (out / "run_meta.json").write_text(json.dumps(merged_meta, indent=2) + "\n")
+    return info["overall"]
+
+
 def decoy_modes(run_dir: Path) -> dict:
     """Modes of an SDN run's recorded candidates (``--sdn record_candidates=true``) on TransferCube: episode ``i``
     is seed ``--seed + i``, whose cube pose gym-aloha draws from the seed; candidates are unnormalised with the
@@ -202,6 +256,10 @@ def main(argv: list[str] | None = None) -> None:
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
     evaluate.add_argument("--sdn", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                           help="--policy.sdn.KEY=VALUE for the SDN conditions (default: corruption=state)")
+    merge = sub.add_parser("merge")
+    merge.add_argument("--parts", type=Path, nargs="+", required=True,
+                       help="run.py eval's <out>/<arm> folders of one arm on consecutive seed ranges")
+    merge.add_argument("--out", type=Path, required=True, help="the joined run's folder (must not exist)")
     tab = sub.add_parser("table")
     tab.add_argument("--out", type=Path, required=True)
     tab.add_argument("--reference", default=None, choices=CONDITIONS,
@@ -256,6 +314,10 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(rows)} logged steps -> {args.csv}")
         if args.plot:
             plot_training_curve(rows, args.plot)
+    elif args.command == "merge":
+        overall = merge_run(args.parts, args.out)
+        print(f"{len(args.parts)} parts, {overall['n_episodes']} episodes (seeds {overall['parts'][0]['seed']}-"
+              f"{overall['parts'][0]['seed'] + overall['n_episodes'] - 1}) -> {args.out}")
     elif args.command == "modes":
         summary = decoy_modes(args.run)
         (args.run / MODES_FILE).write_text(json.dumps(summary, indent=2) + "\n")

@@ -219,3 +219,52 @@ def test_video_conversion_asks_for_h264_yuv444p_crf10_and_restores_the_stats_it_
     source = {"action": {"mean": [9.0]}, "observation.state": {"mean": [9.0]}, "observation.images.top": camera}
     assert with_dropped_stats(converted, source) == {**converted, "observation.images.top": camera}
     assert with_dropped_stats(source, converted) == source
+
+
+def test_merge_joins_parts_into_one_run_and_refuses_a_partial_set_of_candidate_files(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from test_reporting import hand_part
+
+    from lerobot_sdn.reporting.runs import load_run
+
+    run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    for part in (hand_part("a", 100, [True, False], [[10.0], [30.0]], [1.0, 0.0]),
+                 hand_part("b", 102, [True], [[20.0]], [1.0])):
+        folder = tmp_path / part.name / "sdn_full"
+        folder.mkdir(parents=True)
+        (folder / "eval_info.json").write_text(json.dumps(part.info))
+        argv = ["lerobot-eval", "--policy.path=ckpt", f"--eval.n_episodes={part.n_episodes}", f"--seed={part.seed}",
+                f"--output_dir={folder}"]
+        (folder / "run_meta.json").write_text(json.dumps({"argv": argv, "wall_s": 60.0, "host": "vm"}))
+        (folder / "sdn_candidates.jsonl").write_text(json.dumps({"episode_ix": 0, "step": 0}) + "\n")
+
+    def merge(out: Path) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, str(run), "merge", "--parts", str(tmp_path / "b/sdn_full"),
+                               str(tmp_path / "a/sdn_full"), "--out", str(out)], capture_output=True, text=True,
+                              timeout=120)
+
+    out = tmp_path / "whole/sdn_full"
+    done = merge(out)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == f"2 parts, 3 episodes (seeds 100-102) -> {out}"
+    joined = load_run(out)
+    assert [row["episode_ix"] for row in joined.episodes] == [0, 1, 2] and joined.tasks[0].n_successes == 2
+    meta = json.loads((out / "run_meta.json").read_text())
+    assert meta["argv"] == ["lerobot-eval", "--policy.path=ckpt", "--eval.n_episodes=3", "--seed=100",
+                            f"--output_dir={out}"]
+    assert meta["wall_s"] == 120.0 and [p["folder"] for p in meta["parts"]] == [str(tmp_path / "b/sdn_full"),
+                                                                               str(tmp_path / "a/sdn_full")]
+    lines = [json.loads(line)["episode_ix"] for line in (out / "sdn_candidates.jsonl").read_text().splitlines()]
+    assert lines == [0, 2]  # a's episode 0, then b's (seed 102)
+    done = merge(out)
+    assert done.returncode == 1 and done.stderr.strip().splitlines()[-1] == (
+        f"--out {out}: exists; remove it or choose another folder")
+    (tmp_path / "a/sdn_full/sdn_candidates.jsonl").unlink()
+    done = merge(tmp_path / "other")
+    assert done.returncode == 1 and "Traceback" not in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"--parts: {tmp_path / 'a/sdn_full'} recorded no sdn_candidates.jsonl but the other parts did; evaluate "
+        "every part with the same --sdn flags")
