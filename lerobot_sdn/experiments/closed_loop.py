@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 from pathlib import Path
 
@@ -307,6 +307,18 @@ def eval_command(spec: EvalSpec) -> list[str]:
     if spec.condition != "base":
         argv += [f"--policy.sdn.{key}={value}" for key, value in spec.sdn_flags.items()]
     return argv
+
+
+def part_specs(spec: EvalSpec, part_size: int) -> list[EvalSpec]:
+    """``spec`` as consecutive seed ranges of ``part_size`` episodes (the last one may be shorter), each evaluated
+    into ``<parent>/parts/<name>_s<first seed>`` beside ``spec.output_dir``; ``run.py merge`` joins them."""
+    if part_size < 1:
+        raise ValueError(f"part size must be at least 1 episode, got {part_size}")
+    parts_dir = spec.output_dir.parent / "parts"
+    end = spec.seed + spec.n_episodes
+    return [replace(spec, seed=seed, n_episodes=min(part_size, end - seed),
+                    output_dir=parts_dir / f"{spec.output_dir.name}_s{seed}")
+            for seed in range(spec.seed, end, part_size)]
 
 
 TRAIN_LOG_FIELDS = ("step", "loss", "lr", "updt_s", "data_s")

@@ -6,6 +6,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
+                [--part-size 50]   # in parts of 50 seeds (DIR/parts/), merged; run it again to go on after a kill
     run.py merge --parts DIR DIR ... --out DIR   # one arm evaluated in parts on consecutive seeds, as one run
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
     run.py resume --out DIR        # a train run, on from its last checkpoint (log DIR.leg<N>.log)
@@ -27,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from lerobot_sdn.experiments.closed_loop import (
@@ -39,6 +41,7 @@ from lerobot_sdn.experiments.closed_loop import (
     TrainSpec,
     checkpoint_camera,
     eval_command,
+    part_specs,
     resume_command,
     train_command,
     training_curve,
@@ -61,6 +64,13 @@ def key_value(text: str) -> tuple[str, str]:
     if not (key and equals):
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
     return key, value
+
+
+def positive_int(text: str) -> int:
+    """argparse type of ``--part-size``."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of episodes of at least 1, got {text!r}")
+    return int(text)
 
 
 def run_logged(argv: list[str], out_dir: Path, leg: str = "") -> float:
@@ -189,6 +199,28 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
     return info["overall"]
 
 
+def evaluate_in_parts(spec: EvalSpec, part_size: int, run: Callable[[list[str], Path], float] = run_logged) -> None:
+    """``spec`` evaluated in parts (:func:`part_specs`) and merged into ``spec.output_dir``. A part already
+    evaluated with the same command is kept, so the same call goes on where a killed one stopped; an unfinished
+    part starts again."""
+    if (spec.output_dir / "eval_info.json").is_file():
+        print(f"{spec.condition}: {spec.output_dir} is evaluated already; kept", flush=True)
+        return
+    parts = part_specs(spec, part_size)
+    for part in parts:
+        argv, seeds = eval_command(part), f"seeds {part.seed}-{part.seed + part.n_episodes - 1}"
+        if (part.output_dir / "run_meta.json").is_file():
+            ran = json.loads((part.output_dir / "run_meta.json").read_text())["argv"]
+            if ran[1:] != argv[1:]:  # the executable's path may differ between machines
+                raise SystemExit(f"{part.output_dir}: evaluated as {' '.join(ran[1:])}, this run needs "
+                                 f"{' '.join(argv[1:])}; remove that part or choose another --out")
+            print(f"{spec.condition} {seeds}: kept {part.output_dir}", flush=True)
+            continue
+        shutil.rmtree(part.output_dir, ignore_errors=True)
+        print(f"{spec.condition} {seeds}: {run(argv, part.output_dir):.0f} s", flush=True)
+    merge_run([part.output_dir for part in parts], spec.output_dir)
+
+
 def decoy_modes(run_dir: Path) -> dict:
     """Modes of an SDN run's recorded candidates (``--sdn record_candidates=true``) on TransferCube: episode ``i``
     is seed ``--seed + i``, whose cube pose gym-aloha draws from the seed; candidates are unnormalised with the
@@ -246,6 +278,9 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--n-episodes", type=int, default=EvalSpec.n_episodes)
     evaluate.add_argument("--seed", type=int, default=EvalSpec.seed)
     evaluate.add_argument("--batch-size", type=int, default=EvalSpec.batch_size)
+    evaluate.add_argument("--part-size", type=positive_int, default=None, metavar="EPISODES",
+                          help="evaluate in parts of this many seeds under OUT/parts/ and merge them (a killed run "
+                               "goes on from its last finished part when run again)")
     evaluate.add_argument("--height", type=int, default=None, help="camera height (default and only choice: the "
                                                                         "checkpoint's)")
     evaluate.add_argument("--width", type=int, default=None, help="camera width (the checkpoint's)")
@@ -304,7 +339,10 @@ def main(argv: list[str] | None = None) -> None:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
                             policy_flags=policy_flags, height=height, width=width)
-            print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
+            if args.part_size is None:
+                print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
+            else:
+                evaluate_in_parts(spec, args.part_size)
         runs = arm_runs(args.out)
         print(report(runs, reference_run(runs, args.out, None)))
     elif args.command == "curve":

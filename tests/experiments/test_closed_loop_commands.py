@@ -93,17 +93,20 @@ def test_evaluation_camera_is_the_checkpoints(tmp_path):
         "was trained on a 240x320 camera, got 120x160; leave them out to use the checkpoint's")
 
 
-@pytest.mark.parametrize("flag", ["--sdn", "--policy"])
-def test_a_setting_without_a_value_is_refused_in_one_line(tmp_path, flag):
+@pytest.mark.parametrize("flag, value, message", [
+    ("--sdn", "num_samples", "expected KEY=VALUE, got 'num_samples'"),
+    ("--policy", "num_samples", "expected KEY=VALUE, got 'num_samples'"),
+    ("--part-size", "0", "expected a whole number of episodes of at least 1, got '0'"),
+])
+def test_a_bad_setting_is_refused_in_one_line(tmp_path, flag, value, message):
     import subprocess
     import sys
 
     run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
     done = subprocess.run([sys.executable, str(run), "eval", "--checkpoint", str(tmp_path), "--out",
-                           str(tmp_path / "out"), flag, "num_samples"], capture_output=True, text=True, timeout=120)
+                           str(tmp_path / "out"), flag, value], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert done.stderr.strip().splitlines()[-1].endswith(
-        f"argument {flag}: expected KEY=VALUE, got 'num_samples'")
+    assert done.stderr.strip().splitlines()[-1].endswith(f"argument {flag}: {message}")
 
 
 def write_arm(out: Path, arm: str, successes: list[int], wall_s: float) -> None:
@@ -268,3 +271,64 @@ def test_merge_joins_parts_into_one_run_and_refuses_a_partial_set_of_candidate_f
     assert done.stderr.strip().splitlines()[-1] == (
         f"--parts: {tmp_path / 'a/sdn_full'} recorded no sdn_candidates.jsonl but the other parts did; evaluate "
         "every part with the same --sdn flags")
+
+
+def load_runner():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    module_spec = importlib.util.spec_from_file_location("closed_loop_run", path)
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    return module
+
+
+def test_an_evaluation_in_parts_goes_on_where_a_killed_one_stopped_and_keeps_only_matching_parts(tmp_path):
+    import json
+
+    from test_reporting import hand_part
+
+    from lerobot_sdn.experiments.closed_loop import part_specs
+    from lerobot_sdn.reporting.runs import load_run
+
+    runner = load_runner()
+    ran = []
+
+    def fake_lerobot_eval(argv: list[str], out_dir: Path) -> float:
+        """What run_logged leaves behind: the part's eval_info.json, then its run_meta.json."""
+        flag = {arg.split("=", 1)[0]: arg.split("=", 1)[1] for arg in argv if "=" in arg}
+        seed, n = int(flag["--seed"]), int(flag["--eval.n_episodes"])
+        ran.append((seed, n))
+        part = hand_part(out_dir.name, seed, [(seed + i) % 2 == 0 for i in range(n)], [[10.0]] * n, [1.0] * n)
+        out_dir.mkdir(parents=True)
+        (out_dir / "eval_info.json").write_text(json.dumps(part.info))
+        (out_dir / "run_meta.json").write_text(json.dumps({"argv": argv, "wall_s": 2.0}))
+        return 2.0
+
+    spec = EvalSpec(Path("ckpt"), tmp_path / "sdn_full", condition="sdn_full", n_episodes=5, seed=100)
+    assert [(p.seed, p.n_episodes, p.output_dir.name) for p in part_specs(spec, 2)] == [
+        (100, 2, "sdn_full_s100"), (102, 2, "sdn_full_s102"), (104, 1, "sdn_full_s104")]
+    runner.evaluate_in_parts(spec, 2, fake_lerobot_eval)
+    assert ran == [(100, 2), (102, 2), (104, 1)]
+    whole = load_run(tmp_path / "sdn_full")
+    assert [row["episode_ix"] for row in whole.episodes] == [0, 1, 2, 3, 4]
+    assert [row["success"] for row in whole.episodes] == [True, False, True, False, True]  # seed parity
+
+    # killed during the last part: the merged run and that part's run_meta.json were never written
+    import shutil
+    shutil.rmtree(tmp_path / "sdn_full")
+    (tmp_path / "parts/sdn_full_s104/run_meta.json").unlink()
+    ran.clear()
+    runner.evaluate_in_parts(spec, 2, fake_lerobot_eval)
+    assert ran == [(104, 1)] and load_run(tmp_path / "sdn_full").tasks[0].n_episodes == 5
+    runner.evaluate_in_parts(spec, 2, fake_lerobot_eval)  # merged already: nothing runs
+    assert ran == [(104, 1)]
+
+    shutil.rmtree(tmp_path / "sdn_full")
+    other = EvalSpec(Path("ckpt"), tmp_path / "sdn_full", condition="sdn_full", n_episodes=5, seed=100,
+                     sdn_flags={"corruption": "mask"})
+    with pytest.raises(SystemExit, match=r"sdn_full_s100: evaluated as .*corruption=state, this run needs .*"
+                                         r"corruption=mask; remove that part or choose another --out"):
+        runner.evaluate_in_parts(other, 2, fake_lerobot_eval)
+    with pytest.raises(ValueError, match="part size must be at least 1 episode, got 0"):
+        part_specs(spec, 0)
