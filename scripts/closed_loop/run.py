@@ -150,8 +150,11 @@ def run_flag(run_dir: Path, flag: str) -> str:
 
 def with_flags(argv: list[str], flags: dict[str, str]) -> list[str]:
     """``argv`` with each ``flag=`` argument's value replaced by ``flags[flag]``."""
-    return [f"{arg.split('=', 1)[0]}={flags[arg.split('=', 1)[0]]}" if arg.split("=", 1)[0] in flags else arg
-            for arg in argv]
+    replaced = []
+    for arg in argv:
+        name = arg.split("=", 1)[0]
+        replaced.append(f"{name}={flags[name]}" if name in flags else arg)
+    return replaced
 
 
 def merge_run(part_dirs: list[Path], out: Path) -> dict:
@@ -165,9 +168,9 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
         for name in ("eval_info.json", "run_meta.json"):
             if not (folder / name).is_file():
                 raise SystemExit(f"--parts: {folder / name} does not exist; pass run.py eval's <out>/<arm> folders")
+    # a part's name is its folder
     parts = [Part(str(folder), int(run_flag(folder, "--seed")), json.loads((folder / "eval_info.json").read_text()))
              for folder in part_dirs]
-    folder_of = {id(part): folder for part, folder in zip(parts, part_dirs)}
     recorded = [(folder / CANDIDATES_FILE).is_file() for folder in part_dirs]
     if any(recorded) and not all(recorded):
         missing = [str(folder) for folder, has in zip(part_dirs, recorded) if not has]
@@ -181,7 +184,7 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
     (out / "eval_info.json").write_text(json.dumps(info, indent=2) + "\n")
     if all(recorded):
         def lines_of(part: Part):
-            with open(folder_of[id(part)] / CANDIDATES_FILE) as lines:
+            with open(Path(part.name) / CANDIDATES_FILE) as lines:
                 yield from (json.loads(line) for line in lines)
 
         with open(out / CANDIDATES_FILE, "w") as merged:
@@ -190,7 +193,7 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
         shutil.copy(part_dirs[0] / FAN_FILE, out / FAN_FILE)
     metas = {folder: json.loads((folder / "run_meta.json").read_text()) for folder in part_dirs}
     first = min(parts, key=lambda part: part.seed)
-    meta = metas[folder_of[id(first)]]
+    meta = metas[Path(first.name)]
     argv = with_flags(meta["argv"], {"--seed": str(first.seed), "--output_dir": str(out),
                                      "--eval.n_episodes": str(info["overall"]["n_episodes"])})
     merged_meta = {**meta, "argv": argv, "wall_s": round(sum(m["wall_s"] for m in metas.values()), 1),
@@ -331,6 +334,9 @@ def main(argv: list[str] | None = None) -> None:
     elif args.command == "eval":
         sdn_flags = dict(args.sdn) or {"corruption": "state"}
         policy_flags = dict(args.policy)
+        if args.part_size is not None and args.batch_size != 1:
+            parser.error(f"--part-size: parts are joined only at batch size 1 (their latency pools per replanning "
+                         f"step), got --batch-size {args.batch_size}; leave --batch-size out or --part-size out")
         height, width = checkpoint_camera(args.checkpoint)
         if (args.height or height, args.width or width) != (height, width):
             parser.error(f"--height/--width: {args.checkpoint} was trained on a {height}x{width} camera, got "

@@ -94,9 +94,12 @@ def test_evaluation_camera_is_the_checkpoints(tmp_path):
 
 
 @pytest.mark.parametrize("flag, value, message", [
-    ("--sdn", "num_samples", "expected KEY=VALUE, got 'num_samples'"),
-    ("--policy", "num_samples", "expected KEY=VALUE, got 'num_samples'"),
-    ("--part-size", "0", "expected a whole number of episodes of at least 1, got '0'"),
+    ("--sdn", "num_samples", "argument --sdn: expected KEY=VALUE, got 'num_samples'"),
+    ("--policy", "num_samples", "argument --policy: expected KEY=VALUE, got 'num_samples'"),
+    ("--part-size", "0", "argument --part-size: expected a whole number of episodes of at least 1, got '0'"),
+    ("--batch-size 2 --part-size", "10", "--part-size: parts are joined only at batch size 1 (their latency pools "
+                                        "per replanning step), got --batch-size 2; leave --batch-size out or "
+                                        "--part-size out"),
 ])
 def test_a_bad_setting_is_refused_in_one_line(tmp_path, flag, value, message):
     import subprocess
@@ -104,9 +107,9 @@ def test_a_bad_setting_is_refused_in_one_line(tmp_path, flag, value, message):
 
     run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
     done = subprocess.run([sys.executable, str(run), "eval", "--checkpoint", str(tmp_path), "--out",
-                           str(tmp_path / "out"), flag, value], capture_output=True, text=True, timeout=120)
+                           str(tmp_path / "out"), *flag.split(), value], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert done.stderr.strip().splitlines()[-1].endswith(f"argument {flag}: {message}")
+    assert done.stderr.strip().splitlines()[-1].endswith(message)
 
 
 def write_arm(out: Path, arm: str, successes: list[int], wall_s: float) -> None:
