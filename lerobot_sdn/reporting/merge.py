@@ -118,15 +118,15 @@ def merge_infos(parts: list[Part]) -> dict[str, Any]:
     for index, (group, task_id) in enumerate(parts[0].tasks):
         metrics: dict[str, Any] = {key: [] for key in CONCATENATED}
         rows: list[dict[str, Any]] = []
+        episodes: list[EpisodeMetrics] = []
         for part in parts:
             part_metrics = part.info["per_task"][index]["metrics"]
             for key in CONCATENATED:
                 metrics[key].extend(part_metrics.get(key, []))
+            part_rows = part_metrics["sdn_metrics"]["per_episode"]
             offset = part.seed - parts[0].seed
-            rows.extend({**row, "episode_ix": offset + row["episode_ix"]}
-                        for row in part_metrics["sdn_metrics"]["per_episode"])
-        episodes = [e for part in parts for e in _episodes(
-            part.info["per_task"][index]["metrics"]["sdn_metrics"]["per_episode"], part.name, policy_metrics)]
+            rows.extend({**row, "episode_ix": offset + row["episode_ix"]} for row in part_rows)
+            episodes.extend(_episodes(part_rows, part.name, policy_metrics))
         metrics["sdn_metrics"] = {"per_episode": rows, "aggregated": _aggregate(episodes, policy_metrics)}
         entry = {"task_group": group, "task_id": task_id, "metrics": metrics}
         per_task.append(entry)
