@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The decoy experiment of docs/closed_loop_protocol.md section 7, end to end on one core. Every stage is skipped
-# when its result exists, so running the script again after a killed session goes on where it stopped: the
-# training from its last checkpoint, each evaluation from its last finished part of 25 seeds. On the project's
-# 2-core machine: recording ~40 min, conversion ~8 min, training ~3 h, evaluations ~1 h.
+# The decoy experiment of docs/closed_loop_protocol.md section 7, end to end: one core until the evaluations,
+# which run both arms side by side. Every stage is skipped when its result exists, so running the script again
+# after a killed session goes on where it stopped: the training from its last checkpoint, each evaluation from
+# its last finished part of 25 seeds. On the project's 2-core machine: recording ~40 min, conversion ~8 min,
+# training ~3 h, evaluations ~45 min.
 #
 #   bash scripts/closed_loop/decoy_experiment.sh > outputs/closed_loop/decoy_experiment.log 2>&1
 #
@@ -47,9 +48,12 @@ if [ ! -f "$CK/export.json" ]; then
   $PY scripts/closed_loop/export_checkpoint.py "$FINAL" "$CK"
 fi
 stage "evaluating base and sdn_full on seeds 20000-20099 into $OUT"
-$PY $RUN eval --checkpoint "$CK" --out "$OUT" --seed 20000 --n-episodes 100 --part-size 25 --conditions base
+# The two arms run side by side, one core each, as every paired comparison of the project did.
+$PY $RUN eval --checkpoint "$CK" --out "$OUT" --seed 20000 --n-episodes 100 --part-size 25 --conditions base &
+BASE_PID=$!
 $PY $RUN eval --checkpoint "$CK" --out "$OUT" --seed 20000 --n-episodes 100 --part-size 25 --conditions sdn_full \
   "${MASK[@]}" --sdn record_candidates=true
+wait "$BASE_PID"
 if [ ! -f "$OUT/sdn_full/decoy_modes.json" ]; then
   stage "candidate modes"
   $PY $RUN modes --run "$OUT/sdn_full"
