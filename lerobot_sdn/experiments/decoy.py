@@ -75,7 +75,8 @@ class StepModes:
 def summarize(steps: list[StepModes]) -> dict[str, float | int]:
     """Grounded shares over the approach steps: among all candidates, among the picks, per step and averaged
     per episode first (episodes weigh equally, whatever their number of steps), with the per-episode paired
-    difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode)."""
+    difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode),
+    and both shares at each replanning step (``by_step``: the first step is where a mode is committed to)."""
     steps = [s for s in steps if s.step < APPROACH_STEPS]
     episodes = sorted({s.episode for s in steps})
     per_episode = np.array([[np.mean([s.share_all for s in steps if s.episode == e]),
@@ -92,6 +93,10 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
+        "by_step": [{"step": step, "steps": len(at_step), "share_all": float(np.mean([s.share_all for s in at_step])),
+                     "share_picked": float(np.mean([s.chosen_grounded for s in at_step]))}
+                    for step in sorted({s.step for s in steps})
+                    for at_step in [[s for s in steps if s.step == step]]],
     }
 
 

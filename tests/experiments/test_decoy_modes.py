@@ -54,6 +54,10 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     assert summary["picked_minus_all"] == pytest.approx(diffs.mean())
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(2)
     assert summary["picked_minus_all_ci95"] == pytest.approx((diffs.mean() - half, diffs.mean() + half))
+    assert summary["by_step"] == [
+        {"step": 0, "steps": 2, "share_all": pytest.approx(0.25), "share_picked": pytest.approx(1.0)},
+        {"step": 32, "steps": 1, "share_all": pytest.approx(0.5), "share_picked": pytest.approx(0.0)},
+    ]
     assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval
 
 
