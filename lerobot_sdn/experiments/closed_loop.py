@@ -333,12 +333,13 @@ def _big_number(text: str) -> float:
     return float(text.removesuffix(suffix)) * _SUFFIXES[suffix]
 
 
-def training_curve(log: str, log_freq: int) -> list[dict[str, float]]:
+def training_curve(log: str, log_freq: int, first_step: int = 0) -> list[dict[str, float]]:
     """lerobot-train's logged steps (``step:100 smpl:2K ... loss:1.057 ... lr:1.0e-05 updt_s:0.979 ...``, one line
-    every ``log_freq`` steps from the run's first step) as rows of :data:`TRAIN_LOG_FIELDS`, in log order.
+    every ``log_freq`` steps after ``first_step``: 0, or the checkpoint a resumed leg started from) as rows of
+    :data:`TRAIN_LOG_FIELDS`, in log order.
 
     lerobot rounds step counts of 1000 and more to thousands (``step:2K``), so a row's step is its place in the
-    log times ``log_freq``, checked against the rounded value lerobot printed.
+    log times ``log_freq`` after ``first_step``, checked against the rounded value lerobot printed.
     """
     rows = []
     for line in log.replace("\r", "\n").splitlines():
@@ -346,11 +347,22 @@ def training_curve(log: str, log_freq: int) -> list[dict[str, float]]:
             continue
         values = dict(item.split(":", 1) for item in line[line.index("step:"):].split() if ":" in item)
         printed = _big_number(values["step"])
-        if rows and printed < rows[-1]["step"] - 1000:  # a resumed run's log starts again from its first step
-            raise ValueError(f"training_curve: step {values['step']} after {rows[-1]['step']:.0f}; read one run's log")
-        step = printed if printed < 1000 else (rows[-1]["step"] + log_freq if rows else printed)
+        step = first_step + (len(rows) + 1) * log_freq
         if abs(step - printed) > (500 if printed >= 1000 else 0):
-            raise ValueError(f"training_curve: the {len(rows) + 1}th logged step is {values['step']}, not {step:.0f}; "
-                             f"is log_freq {log_freq}?")
-        rows.append({"step": step, **{key: float(values[key]) for key in TRAIN_LOG_FIELDS[1:] if key in values}})
+            raise ValueError(f"training_curve: the {len(rows) + 1}th logged step is {values['step']}, not {step}; "
+                             f"is log_freq {log_freq}, and did the log start at step {first_step}?")
+        rows.append({"step": float(step),
+                     **{key: float(values[key]) for key in TRAIN_LOG_FIELDS[1:] if key in values}})
     return rows
+
+
+def resumed_training_curve(legs: list[tuple[str, int]], log_freq: int) -> list[dict[str, float]]:
+    """The curve of a run trained in legs ``(log, first step)``, each resumed from a checkpoint of the one before:
+    a leg's rows after the step its successor resumed from are left out (that work was lost with the leg)."""
+    starts = [first_step for _, first_step in legs]
+    if starts[0] != 0 or starts != sorted(starts):
+        raise ValueError(f"resumed_training_curve: first steps {starts}; the first leg starts at 0 and each "
+                         "later one where the one before saved its last checkpoint")
+    ends = starts[1:] + [float("inf")]
+    return [row for (log, first_step), end in zip(legs, ends)
+            for row in training_curve(log, log_freq, first_step) if row["step"] <= end]

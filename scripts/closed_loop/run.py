@@ -11,7 +11,8 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
     run.py resume --out DIR        # a train run, on from its last checkpoint (log DIR.leg<N>.log)
     run.py video --dataset PNG_DIR --out MP4_DIR   # a recorded dataset with the camera as h264 yuv444p mp4
-    run.py curve --log DIR.log --log-freq 100 --csv CSV [--plot PNG]   # lerobot-train's loss curve
+    run.py curve --log DIR.log [DIR.leg2.log ... --resumed-from STEP ...] --log-freq 100 --csv CSV [--plot PNG]
+                                   # lerobot-train's loss curve, joined over resumed legs
     run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
 
 Every run writes ``run_meta.json`` (argv, wall seconds, host, start time) next to lerobot's outputs.
@@ -44,7 +45,7 @@ from lerobot_sdn.experiments.closed_loop import (
     part_specs,
     resume_command,
     train_command,
-    training_curve,
+    resumed_training_curve,
     video_command,
     with_dropped_stats,
 )
@@ -305,7 +306,10 @@ def main(argv: list[str] | None = None) -> None:
     tab.add_argument("--plot", type=Path, default=None,
                      help="also write a bar plot here (success; JerkRMS and ATV paired with the reference)")
     curve = sub.add_parser("curve")
-    curve.add_argument("--log", type=Path, required=True, help="the training run's log (<out>.log)")
+    curve.add_argument("--log", type=Path, nargs="+", required=True,
+                       help="the training run's log (<out>.log), then its resumed legs' (<out>.leg<N>.log) in order")
+    curve.add_argument("--resumed-from", type=int, nargs="*", default=[],
+                       help="the checkpoint step each resumed leg started from, one per log after the first")
     curve.add_argument("--csv", type=Path, required=True)
     curve.add_argument("--log-freq", type=int, required=True, help="the run's --log_freq (run_meta.json's argv)")
     curve.add_argument("--plot", type=Path, default=None)
@@ -352,7 +356,14 @@ def main(argv: list[str] | None = None) -> None:
         runs = arm_runs(args.out)
         print(report(runs, reference_run(runs, args.out, None)))
     elif args.command == "curve":
-        rows = training_curve(args.log.read_text(errors="replace"), args.log_freq)
+        if len(args.resumed_from) != len(args.log) - 1:
+            raise SystemExit(f"--resumed-from: {len(args.resumed_from)} steps for {len(args.log) - 1} resumed legs; "
+                             "give the checkpoint step each log after the first resumed from")
+        legs = [(log.read_text(errors="replace"), first_step) for log, first_step in zip(args.log, [0, *args.resumed_from])]
+        try:
+            rows = resumed_training_curve(legs, args.log_freq)
+        except ValueError as error:
+            raise SystemExit(f"--log/--resumed-from/--log-freq: {error}") from None
         lines = [",".join(TRAIN_LOG_FIELDS)] + [",".join(str(row.get(k, "")) for k in TRAIN_LOG_FIELDS) for row in rows]
         args.csv.write_text("\n".join(lines) + "\n")
         print(f"{len(rows)} logged steps -> {args.csv}")

@@ -57,6 +57,49 @@ def test_training_curve_reads_lerobot_train_log_lines():
         training_curve(log, log_freq=100)
 
 
+def _train_log(first_step: int, n_rows: int, log_freq: int) -> str:
+    """A lerobot-train log of ``n_rows`` lines every ``log_freq`` steps after ``first_step``, printed as lerobot
+    does (thousands rounded), the loss being the step so that each row says where it came from."""
+    def printed(step: int) -> str:
+        return str(step) if step < 1000 else f"{round(step / 1000)}K"
+    steps = range(first_step + log_freq, first_step + (n_rows + 1) * log_freq, log_freq)
+    return "\r".join(f"INFO ot_train.py:641 step:{printed(step)} smpl:1K loss:{step} lr:1e-4 updt_s:0.6 data_s:0.02"
+                     for step in steps)
+
+
+def test_resumed_training_curve_drops_each_legs_steps_after_its_successors_checkpoint():
+    from lerobot_sdn.experiments.closed_loop import resumed_training_curve, training_curve
+
+    # leg 1 ran to 3500 but saved 2500; leg 2 resumed there, ran to 4000, saved 3500 ... (a killed leg 3 logged
+    # nothing of use: it resumed from 3500 like leg 4)
+    legs = [(_train_log(0, 35, 100), 0), (_train_log(2500, 15, 100), 2500), (_train_log(3500, 2, 100), 3500),
+            (_train_log(3500, 15, 100), 3500)]
+    rows = resumed_training_curve(legs, log_freq=100)
+    assert [row["step"] for row in rows] == list(range(100, 5100, 100))
+    assert all(row["loss"] == row["step"] for row in rows)  # each step read from the leg that kept it
+    # a resumed leg's first rows print as the thousand they round to: placed by the leg's first step
+    assert training_curve(_train_log(7500, 3, 100), 100, first_step=7500)[0]["step"] == 7600
+    with pytest.raises(ValueError, match="did the log start at step 0"):
+        training_curve(_train_log(7500, 3, 100), 100)
+    with pytest.raises(ValueError, match="first steps \\[2500, 0\\]"):
+        resumed_training_curve([(_train_log(2500, 3, 100), 2500), (_train_log(0, 3, 100), 0)], 100)
+
+
+def test_curve_command_joins_legs_and_refuses_a_missing_resume_step(tmp_path):
+    run_py = load_runner()
+    (tmp_path / "t.log").write_text(_train_log(0, 30, 100))
+    (tmp_path / "t.leg2.log").write_text(_train_log(2500, 10, 100))
+    run_py.main(["curve", "--log", str(tmp_path / "t.log"), str(tmp_path / "t.leg2.log"), "--resumed-from", "2500",
+                 "--log-freq", "100", "--csv", str(tmp_path / "c.csv")])
+    lines = (tmp_path / "c.csv").read_text().splitlines()
+    assert lines[0] == "step,loss,lr,updt_s,data_s" and len(lines) == 1 + 35 and lines[-1].startswith("3500.0,3500.0")
+    with pytest.raises(SystemExit, match="--resumed-from: 0 steps for 1 resumed legs"):
+        run_py.main(["curve", "--log", str(tmp_path / "t.log"), str(tmp_path / "t.leg2.log"),
+                     "--log-freq", "100", "--csv", str(tmp_path / "d.csv")])
+    with pytest.raises(SystemExit, match="--log/--resumed-from/--log-freq: .*did the log start at step 0"):
+        run_py.main(["curve", "--log", str(tmp_path / "t.leg2.log"), "--log-freq", "100", "--csv", str(tmp_path / "d.csv")])
+
+
 def test_diffusion_recipe_is_plain_lerobot_train_flags():
     from lerobot_sdn.experiments.closed_loop import DiffusionArch, TrainSpec, train_command
 
