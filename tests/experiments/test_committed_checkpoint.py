@@ -1,7 +1,7 @@
-"""The closed-loop experiment's committed checkpoint: intact, loadable by lerobot alone, unchanged by the plugin.
+"""The closed-loop experiment's committed checkpoints: intact, loadable by lerobot alone, unchanged by the plugin.
 
-The folder is what `scripts/demo.sh` runs and what docs/closed_loop.md evaluated; anyone re-running the
-evaluation on new seeds loads exactly these files.
+``dp_tc200`` is what `scripts/demo.sh` runs, ``dp_decoy40`` the decoy experiment's policy; both are what
+docs/closed_loop.md evaluated, and anyone re-running an evaluation on new seeds loads exactly these files.
 """
 
 import hashlib
@@ -10,21 +10,27 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy as LeRobotDiffusionPolicy
 from lerobot.policies.factory import make_pre_post_processors
 
-CHECKPOINT = Path(__file__).resolve().parents[2] / "docs" / "closed_loop_results" / "dp_tc200" / "checkpoint"
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "closed_loop_results"
+CHECKPOINT = RESULTS / "dp_tc200" / "checkpoint"
+COMMITTED = pytest.mark.parametrize("checkpoint", [CHECKPOINT, RESULTS / "dp_decoy40" / "checkpoint"],
+                                    ids=lambda path: path.parent.name)
 IMAGE = "observation.images.top"
 STATE = "observation.state"
 MB = 1e6
 
 
-def test_files_match_the_export_record_and_fit_the_size_limit():
-    record = json.loads((CHECKPOINT / "export.json").read_text())
+@COMMITTED
+def test_files_match_the_export_record_and_fit_the_size_limit(checkpoint):
+    record = json.loads((checkpoint / "export.json").read_text())
+    assert sorted(record["files"]) == sorted(p.name for p in checkpoint.iterdir() if p.name != "export.json")
     for name, digest in record["files"].items():
-        assert hashlib.sha256((CHECKPOINT / name).read_bytes()).hexdigest() == digest, name
-    assert sum(p.stat().st_size for p in CHECKPOINT.iterdir()) < 50 * MB
+        assert hashlib.sha256((checkpoint / name).read_bytes()).hexdigest() == digest, name
+    assert sum(p.stat().st_size for p in checkpoint.iterdir()) < 50 * MB
 
 
 # lerobot alone, in a fresh interpreter: no plugin imported, so lerobot's own classes load the folder
@@ -33,13 +39,13 @@ import sys, torch
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 sys.path.insert(0, {tests!r})
-from test_committed_checkpoint import CHECKPOINT, actions
+from test_committed_checkpoint import actions
 assert "lerobot_sdn" not in sys.modules
-cfg = DiffusionConfig.from_pretrained(CHECKPOINT)
+cfg = DiffusionConfig.from_pretrained({checkpoint!r})
 assert type(cfg) is DiffusionConfig
-policy = DiffusionPolicy.from_pretrained(CHECKPOINT, config=cfg).eval()
+policy = DiffusionPolicy.from_pretrained({checkpoint!r}, config=cfg).eval()
 assert type(policy) is DiffusionPolicy
-torch.save(actions(policy, cfg), {out!r})
+torch.save(actions(policy, cfg, {checkpoint!r}), {out!r})
 """
 
 
@@ -50,10 +56,10 @@ def observations(cfg, steps: int, seed: int = 0) -> list[dict]:
              "task": ["Transfer the cube"]} for _ in range(steps)]
 
 
-def actions(policy, cfg) -> torch.Tensor:
+def actions(policy, cfg, checkpoint) -> torch.Tensor:
     """Actions of ``policy`` over random observations that cross one replanning step, seeded."""
     torch.set_num_threads(1)
-    preprocessor, postprocessor = make_pre_post_processors(cfg, pretrained_path=str(CHECKPOINT))
+    preprocessor, postprocessor = make_pre_post_processors(cfg, pretrained_path=str(checkpoint))
     steps = observations(cfg, cfg.n_action_steps + 2)
     torch.manual_seed(3)
     policy.reset()
@@ -61,9 +67,10 @@ def actions(policy, cfg) -> torch.Tensor:
         return torch.cat([postprocessor(policy.select_action(preprocessor(dict(obs)))) for obs in steps])
 
 
-def test_lerobot_loads_it_alone_and_the_plugin_with_sdn_off_acts_bit_identically(tmp_path):
+@COMMITTED
+def test_lerobot_loads_it_alone_and_the_plugin_with_sdn_off_acts_bit_identically(tmp_path, checkpoint):
     out = tmp_path / "lerobot_actions.pt"
-    script = LEROBOT_ALONE.format(tests=str(Path(__file__).parent), out=str(out))
+    script = LEROBOT_ALONE.format(tests=str(Path(__file__).parent), checkpoint=str(checkpoint), out=str(out))
     subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
     expected = torch.load(out)
 
@@ -71,11 +78,11 @@ def test_lerobot_loads_it_alone_and_the_plugin_with_sdn_off_acts_bit_identically
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class
 
-    cfg = PreTrainedConfig.from_pretrained(CHECKPOINT)
+    cfg = PreTrainedConfig.from_pretrained(checkpoint)
     assert not cfg.sdn.enable
-    plugin = get_policy_class(cfg.type).from_pretrained(CHECKPOINT, config=cfg).eval()
+    plugin = get_policy_class(cfg.type).from_pretrained(checkpoint, config=cfg).eval()
     assert type(plugin) is not LeRobotDiffusionPolicy and isinstance(plugin, LeRobotDiffusionPolicy)
-    got = actions(plugin, cfg)
+    got = actions(plugin, cfg, checkpoint)
     assert expected.shape == (cfg.n_action_steps + 2, 14) and expected.isfinite().all()
     assert torch.equal(got, expected)
     assert plugin.last_sdn_step is None
