@@ -4,7 +4,8 @@ A policy trained on grounded and decoy demonstrations (``scripted_expert.decoy_t
 towards the cube, wherever it is, or towards the decoy region, wherever the cube is. A candidate's *aim point*
 is where its right gripper would grasp at the candidate's lowest point (the approach descends monotonically
 until the grasp, so the lowest point is where it is heading, or where it grasps); the candidate is *grounded*
-when that point is nearer, in x and y, to the cube than to the decoy region (its nearest point).
+when that point is nearer, in x and y, to the cube than to the decoy region (its nearest point). An imprecise
+policy aims near neither; the summary says how many candidates aim within ``NEAR_M`` of each.
 """
 
 from __future__ import annotations
@@ -20,6 +21,15 @@ from lerobot_sdn.envs.scripted_expert import DECOY_REGION
 APPROACH_STEPS = 150
 """Replanning steps before this env step are classified: the expert's right gripper closes at its grasp point
 over steps 130-170, so until then a candidate's lowest point says where it is going to grasp."""
+
+NEAR_M = 0.05
+"""An aim point this close (in x, y) to the cube or to the decoy region is *near* it. From the second replanning
+step (``NEAR_FROM_STEP``) on, the expert's own chunks aim within 1.2 cm of their target and at least 9.9 cm from
+the other (seeds 0-196), so a candidate near neither is not one of the demonstrated motions."""
+
+NEAR_FROM_STEP = 32
+"""The first replanning step whose candidates are counted for ``near``: the expert's chunk from step 0 ends before
+its descent does, up to 9 cm short of its target."""
 
 
 def aim_points(chunks: np.ndarray) -> np.ndarray:
@@ -40,10 +50,10 @@ def distance_to_region(xy: np.ndarray, region: tuple[tuple[float, float], tuple[
     return np.hypot(dx, dy)
 
 
-def grounded(aims: np.ndarray, cube_xy: np.ndarray) -> np.ndarray:
-    """Whether each aim point ``(..., 3)`` is nearer to the cube at ``cube_xy`` ``(2,)`` than to the decoy region."""
-    to_cube = np.linalg.norm(aims[..., :2] - np.asarray(cube_xy), axis=-1)
-    return to_cube < distance_to_region(aims[..., :2])
+def aim_distances(aims: np.ndarray, cube_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances in the plane from each aim point ``(..., 3)`` to the cube at ``cube_xy`` ``(2,)`` and to the
+    decoy region."""
+    return np.linalg.norm(aims[..., :2] - np.asarray(cube_xy), axis=-1), distance_to_region(aims[..., :2])
 
 
 @dataclass
@@ -53,14 +63,21 @@ class StepModes:
     Attributes:
         episode: episode index within the run (its seed is the run's ``--seed`` plus this).
         step: the environment step of the replanning call.
-        grounded: ``(N,)`` per candidate, whether it aims at the cube.
+        to_cube: ``(N,)`` per candidate, the distance (m, in x and y) from its aim point to the cube.
+        to_decoy: ``(N,)`` the same to the decoy region.
         chosen: the index of the candidate that ran.
     """
 
     episode: int
     step: int
-    grounded: np.ndarray
+    to_cube: np.ndarray
+    to_decoy: np.ndarray
     chosen: int
+
+    @property
+    def grounded(self) -> np.ndarray:
+        """``(N,)`` whether each candidate aims nearer to the cube than to the decoy region."""
+        return self.to_cube < self.to_decoy
 
     @property
     def share_all(self) -> float:
@@ -76,7 +93,10 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
     """Grounded shares over the approach steps: among all candidates, among the picks, per step and averaged
     per episode first (episodes weigh equally, whatever their number of steps), with the per-episode paired
     difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode),
-    and both shares at each replanning step (``by_step``: the first step is where a mode is committed to)."""
+    both shares at each replanning step (``by_step``: the first step is where a mode is committed to), and how
+    precise the aims are: the shares of all candidates, and of the picks, aiming within ``NEAR_M`` of the cube,
+    of the decoy region, or of neither (``near``, pooled over the steps from ``NEAR_FROM_STEP``; per step in
+    ``by_step``)."""
     steps = [s for s in steps if s.step < APPROACH_STEPS]
     episodes = sorted({s.episode for s in steps})
     per_episode = np.array([[np.mean([s.share_all for s in steps if s.episode == e]),
@@ -93,11 +113,25 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
+        "near": {"all": near_shares([s for s in steps if s.step >= NEAR_FROM_STEP], picked=False),
+                 "picked": near_shares([s for s in steps if s.step >= NEAR_FROM_STEP], picked=True)},
         "by_step": [{"step": step, "steps": len(at_step), "share_all": float(np.mean([s.share_all for s in at_step])),
-                     "share_picked": float(np.mean([s.chosen_grounded for s in at_step]))}
+                     "share_picked": float(np.mean([s.chosen_grounded for s in at_step])),
+                     "near_all": near_shares(at_step, picked=False)}
                     for step in sorted({s.step for s in steps})
                     for at_step in [[s for s in steps if s.step == step]]],
     }
+
+
+def near_shares(steps: list[StepModes], picked: bool) -> dict[str, float] | None:
+    """Shares of the candidates of ``steps`` (only the picks when ``picked``) aiming within ``NEAR_M`` of the cube,
+    of the decoy region, and of neither (a candidate can be near both); ``None`` without steps."""
+    if not steps:
+        return None
+    to_cube = np.concatenate([s.to_cube[[s.chosen]] if picked else s.to_cube for s in steps])
+    to_decoy = np.concatenate([s.to_decoy[[s.chosen]] if picked else s.to_decoy for s in steps])
+    return {"cube": float(np.mean(to_cube < NEAR_M)), "decoy": float(np.mean(to_decoy < NEAR_M)),
+            "neither": float(np.mean((to_cube >= NEAR_M) & (to_decoy >= NEAR_M)))}
 
 
 def step_modes(
@@ -118,6 +152,6 @@ def step_modes(
         if line["step"] >= APPROACH_STEPS:
             continue
         chunks = to_env_units(np.asarray(line["positives"], dtype=np.float32))
-        modes.append(StepModes(line["episode_ix"], line["step"],
-                               grounded(aim_points(chunks), cube_xy(line["episode_ix"])), int(line["chosen"])))
+        to_cube, to_decoy = aim_distances(aim_points(chunks), cube_xy(line["episode_ix"]))
+        modes.append(StepModes(line["episode_ix"], line["step"], to_cube, to_decoy, int(line["chosen"])))
     return modes

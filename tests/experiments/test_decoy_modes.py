@@ -11,7 +11,14 @@ import pytest
 from safetensors.torch import load_file
 
 from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, object_poses
-from lerobot_sdn.experiments.decoy import StepModes, aim_points, distance_to_region, grounded, summarize
+from lerobot_sdn.experiments.decoy import (
+    NEAR_M,
+    StepModes,
+    aim_distances,
+    aim_points,
+    distance_to_region,
+    summarize,
+)
 
 RUN = Path(__file__).resolve().parents[2] / "scripts" / "closed_loop" / "run.py"
 
@@ -31,18 +38,26 @@ def test_expert_chunks_are_classified_by_what_they_aim_at(seed):
     starts = range(0, 150, 32)
     for actions, expected in ((real, True), (decoy, False)):
         chunks = np.stack([actions[t : t + 64] for t in starts])
-        assert grounded(aim_points(chunks), cube_xy).tolist() == [expected] * len(starts)
+        to_cube, to_decoy = aim_distances(aim_points(chunks), cube_xy)
+        assert StepModes(0, 0, to_cube, to_decoy, chosen=0).grounded.tolist() == [expected] * len(starts)
+        # from the second replanning step the expert aims where it grasps: near its own target, not the other
+        near, far = (to_cube[1:], to_decoy[1:]) if expected else (to_decoy[1:], to_cube[1:])
+        assert (near < NEAR_M).all() and (far > NEAR_M).all()
     # the lowest point of the chunk that holds the grasp is the grasp point itself
     grasp = aim_points(real[128:192])
     np.testing.assert_allclose(grasp, object_poses("transfer_cube", seed)[:3] + [0, 0, -0.015], atol=0.01)
 
 
+def modes(episode: int, step: int, to_cube: list[float], to_decoy: list[float], chosen: int) -> StepModes:
+    return StepModes(episode, step, np.array(to_cube), np.array(to_decoy), chosen)
+
+
 def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
-    steps = [
-        StepModes(0, 0, np.array([True, False, False, False]), chosen=0),  # all 0.25, picked 1
-        StepModes(0, 32, np.array([True, True, False, False]), chosen=2),  # all 0.5, picked 0
-        StepModes(0, 200, np.array([True, True, True, True]), chosen=0),  # after the approach: left out
-        StepModes(1, 0, np.array([False, False, False, True]), chosen=3),  # all 0.25, picked 1
+    steps = [  # grounded = to_cube < to_decoy; near = under 0.05 m
+        modes(0, 0, [0.01, 0.20, 0.30, 0.20], [0.30, 0.10, 0.02, 0.15], chosen=0),  # all 0.25, picked 1
+        modes(0, 32, [0.01, 0.10, 0.30, 0.20], [0.30, 0.20, 0.10, 0.10], chosen=2),  # all 0.5, picked 0
+        modes(0, 200, [0.01, 0.01, 0.01, 0.01], [0.30, 0.30, 0.30, 0.30], chosen=0),  # after the approach: left out
+        modes(1, 0, [0.20, 0.20, 0.30, 0.04], [0.10, 0.10, 0.20, 0.30], chosen=3),  # all 0.25, picked 1
     ]
     summary = summarize(steps)
     assert summary["episodes"] == 2 and summary["steps"] == 3 and summary["candidates"] == 12
@@ -54,9 +69,15 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     assert summary["picked_minus_all"] == pytest.approx(diffs.mean())
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(2)
     assert summary["picked_minus_all_ci95"] == pytest.approx((diffs.mean() - half, diffs.mean() + half))
+    # near (< 0.05 m), from step 32 on: one step, cube 0.01, decoy none; its pick (0.30, 0.10) is near neither
+    assert summary["near"] == {"all": {"cube": 0.25, "decoy": 0.0, "neither": 0.75},
+                               "picked": {"cube": 0.0, "decoy": 0.0, "neither": 1.0}}
+    # step 0: cube 0.01, 0.04 and decoy 0.02 of 8 candidates, 0.20 / 0.10 ... near neither
     assert summary["by_step"] == [
-        {"step": 0, "steps": 2, "share_all": pytest.approx(0.25), "share_picked": pytest.approx(1.0)},
-        {"step": 32, "steps": 1, "share_all": pytest.approx(0.5), "share_picked": pytest.approx(0.0)},
+        {"step": 0, "steps": 2, "share_all": pytest.approx(0.25), "share_picked": pytest.approx(1.0),
+         "near_all": {"cube": 0.25, "decoy": 0.125, "neither": 0.625}},
+        {"step": 32, "steps": 1, "share_all": pytest.approx(0.5), "share_picked": pytest.approx(0.0),
+         "near_all": {"cube": 0.25, "decoy": 0.0, "neither": 0.75}},
     ]
     assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval
 
