@@ -103,6 +103,8 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
                              np.mean([s.chosen_grounded for s in steps if s.episode == e])] for e in episodes])
     diffs = per_episode[:, 1] - per_episode[:, 0]
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else None
+    by_step = {step: [s for s in steps if s.step == step] for step in sorted({s.step for s in steps})}
+    counted_for_near = [s for s in steps if s.step >= NEAR_FROM_STEP]
     return {
         "episodes": len(episodes),
         "steps": len(steps),
@@ -113,13 +115,12 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
-        "near": {"all": near_shares([s for s in steps if s.step >= NEAR_FROM_STEP], picked=False),
-                 "picked": near_shares([s for s in steps if s.step >= NEAR_FROM_STEP], picked=True)},
-        "by_step": [{"step": step, "steps": len(at_step), "share_all": float(np.mean([s.share_all for s in at_step])),
-                     "share_picked": float(np.mean([s.chosen_grounded for s in at_step])),
-                     "near_all": near_shares(at_step, picked=False)}
-                    for step in sorted({s.step for s in steps})
-                    for at_step in [[s for s in steps if s.step == step]]],
+        "near": {"all": near_shares(counted_for_near, picked=False),
+                 "picked": near_shares(counted_for_near, picked=True)},
+        "by_step": [{"step": step, "steps": len(group), "share_all": float(np.mean([s.share_all for s in group])),
+                     "share_picked": float(np.mean([s.chosen_grounded for s in group])),
+                     "near_all": near_shares(group, picked=False)}
+                    for step, group in by_step.items()],
     }
 
 

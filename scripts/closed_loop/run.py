@@ -359,7 +359,8 @@ def main(argv: list[str] | None = None) -> None:
         if len(args.resumed_from) != len(args.log) - 1:
             raise SystemExit(f"--resumed-from: {len(args.resumed_from)} steps for {len(args.log) - 1} resumed legs; "
                              "give the checkpoint step each log after the first resumed from")
-        legs = [(log.read_text(errors="replace"), first_step) for log, first_step in zip(args.log, [0, *args.resumed_from])]
+        legs = [(log.read_text(errors="replace"), first_step)
+                for log, first_step in zip(args.log, [0, *args.resumed_from])]
         try:
             rows = resumed_training_curve(legs, args.log_freq)
         except ValueError as error:

@@ -97,7 +97,8 @@ def test_curve_command_joins_legs_and_refuses_a_missing_resume_step(tmp_path):
         run_py.main(["curve", "--log", str(tmp_path / "t.log"), str(tmp_path / "t.leg2.log"),
                      "--log-freq", "100", "--csv", str(tmp_path / "d.csv")])
     with pytest.raises(SystemExit, match="--log/--resumed-from/--log-freq: .*did the log start at step 0"):
-        run_py.main(["curve", "--log", str(tmp_path / "t.leg2.log"), "--log-freq", "100", "--csv", str(tmp_path / "d.csv")])
+        run_py.main(["curve", "--log", str(tmp_path / "t.leg2.log"), "--log-freq", "100",
+                     "--csv", str(tmp_path / "d.csv")])
 
 
 def test_diffusion_recipe_is_plain_lerobot_train_flags():
