@@ -48,12 +48,15 @@ if [ ! -f "$CK/export.json" ]; then
   $PY scripts/closed_loop/export_checkpoint.py "$FINAL" "$CK"
 fi
 stage "evaluating base and sdn_full on seeds 20000-20099 into $OUT"
-# The two arms run side by side, one core each, as every paired comparison of the project did.
+# The two arms run side by side, one core each, as every paired comparison of the project did. A failed sdn_full
+# still waits for base, so that running the script again never starts a second process on a part base is writing.
 $PY $RUN eval --checkpoint "$CK" --out "$OUT" --seed 20000 --n-episodes 100 --part-size 25 --conditions base &
 BASE_PID=$!
+SDN_STATUS=0
 $PY $RUN eval --checkpoint "$CK" --out "$OUT" --seed 20000 --n-episodes 100 --part-size 25 --conditions sdn_full \
-  "${MASK[@]}" --sdn record_candidates=true
+  "${MASK[@]}" --sdn record_candidates=true || SDN_STATUS=$?
 wait "$BASE_PID"
+[ "$SDN_STATUS" -eq 0 ] || exit "$SDN_STATUS"
 if [ ! -f "$OUT/sdn_full/decoy_modes.json" ]; then
   stage "candidate modes"
   $PY $RUN modes --run "$OUT/sdn_full"
