@@ -13,15 +13,14 @@ from lerobot_sdn.baselines.config import (
     PCDConfig,
     WhiteNoiseGuidanceConfig,
 )
+from lerobot_sdn.capabilities import Capabilities, refusal
+from lerobot_sdn.corruption import CORRUPTIONS, combined, corruption_parts
 from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.config import MaskingConfig
+from lerobot_sdn.methods import METHODS, Method, Observations
 
-Corruption = Literal["mask", "text", "state"]
 STAGES = ("full", "grounding", "smoothness")
 SCORES = ("paper", "official")
-CORRUPTIONS = ("mask", "text", "state")
-METHODS = ("sdn", "cfg", "wng", "acg", "pcd", "best_of_n_random")
-GUIDANCE_METHODS = ("cfg", "wng", "acg")
 
 logger = logging.getLogger("lerobot_sdn")
 
@@ -45,11 +44,12 @@ class SDNConfig:
     enable: bool = False
     """Run SDN at every replanning step instead of the policy's single-noise sampler."""
 
-    method: Literal["sdn", "cfg", "wng", "acg", "pcd", "best_of_n_random"] = "sdn"
-    """What runs at every replanning step when enabled: ``sdn``; the paper's baselines ``cfg``, ``wng``,
-    ``acg`` (a guided velocity field, one chunk per step, settings below) and ``pcd`` (per-element contrast of
-    the real and negative candidates); or ``best_of_n_random`` (N candidates, one drawn uniformly: the cost of
-    N without a criterion)."""
+    method: str = "sdn"
+    """What runs at every replanning step when enabled, one of :data:`lerobot_sdn.methods.METHODS`: ``sdn``;
+    the paper's baselines ``cfg``, ``wng``, ``acg`` (a guided velocity field, one chunk per step, settings
+    below) and ``pcd`` (per-element contrast of the real and negative candidates); ``best_of_n_random`` (N
+    candidates, one drawn uniformly: the cost of N without a criterion); the controls ``density`` (the densest
+    of N candidates, no negatives) and ``masked_input`` (one sample from the negative observation)."""
 
     cfg: GuidanceConfig = field(default_factory=GuidanceConfig)
     """``method=cfg``: classifier-free guidance, the unconditional branch sees no instruction tokens."""
@@ -103,10 +103,11 @@ class SDNConfig:
     """Leading chunk steps that stage 2 scores: an extended horizon, longer than the executed
     ``n_action_steps`` and at most ``chunk_size``; ``None`` means the whole chunk."""
 
-    corruption: Corruption = "mask"
-    """How the negative observation is built: ``mask`` zero-fills object pixels given under
-    ``observation.sdn_masks.<camera>``, ``text`` hides the instruction tokens, ``state`` zeroes the
-    (normalised) proprioceptive state."""
+    corruption: str = "mask"
+    """How the negative observation is built (:data:`lerobot_sdn.corruption.CORRUPTIONS`): ``mask`` zero-fills
+    object pixels given under ``observation.sdn_masks.<camera>``, ``text`` hides the instruction tokens,
+    ``state`` zeroes the (normalised) proprioceptive state; several joined by ``+`` (``mask+text``) hide all of
+    theirs in one negative observation."""
 
     mask_pad_px: int = 3
     """Pixels by which object masks are grown before zero-filling (the paper pads its boxes by 3)."""
@@ -142,27 +143,16 @@ class SDNConfig:
             if value not in allowed:
                 fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.{name} to one of them")
 
-        for name, allowed in (("stages", STAGES), ("score", SCORES), ("corruption", CORRUPTIONS),
-                              ("method", METHODS)):
+        for name, allowed in (("stages", STAGES), ("score", SCORES), ("method", tuple(METHODS))):
             choose(name, allowed)
+        try:
+            corruption_parts(self.corruption)
+        except ValueError as error:
+            fail("corruption", str(error), "set --policy.sdn.corruption to one of them (or mask+text, ...)")
         for name in ("cfg", "wng", "acg", "pcd"):
             getattr(self, name).check(f"sdn.{name}")
-        if self.method == "pcd" and self.num_samples < 2:
-            fail("num_samples", f"method='pcd' estimates densities over candidates: needs at least 2, got "
-                 f"{self.num_samples}", "raise --policy.sdn.num_samples")
         at_least("num_samples", 1, "raise --policy.sdn.num_samples")
-        if self.uses_grounding:
-            if self.num_samples < 2:
-                fail("num_samples", f"stages={self.stages!r} compares candidates: needs at least 2, got "
-                     f"{self.num_samples}",
-                     "raise --policy.sdn.num_samples or set --policy.sdn.stages=smoothness")
-            if not 0 < self.knn_k < self.num_samples:
-                fail("knn_k",
-                     f"must be in [1, num_samples - 1] = [1, {self.num_samples - 1}], got {self.knn_k}",
-                     "lower --policy.sdn.knn_k or raise --policy.sdn.num_samples")
-        if self.uses_grounding and self.uses_smoothness and not 0 < self.top_m <= self.num_samples:
-            fail("top_m", f"must be in [1, num_samples] = [1, {self.num_samples}], got {self.top_m}",
-                 "lower --policy.sdn.top_m or raise --policy.sdn.num_samples")
+        self.registered_method.check(self)
         at_least("mask_pad_px", 0, "set --policy.sdn.mask_pad_px=0 or more")
         at_least("energy_weight", 0, "set --policy.sdn.energy_weight=0 or more")
         at_least("adaptive_round", 1, "set --policy.sdn.adaptive_round to a divisor of num_samples")
@@ -189,12 +179,23 @@ class SDNConfig:
                 raise SDNConfigError("sdn.ignore_action_dims", f"{self.ignore_action_dims} leaves none of "
                                      f"the {action_dim} action dims to score", "ignore fewer dimensions")
 
+    def check_fits(self, capabilities: Capabilities) -> None:
+        """Raise :class:`SDNConfigError` when the policy with ``capabilities`` cannot run ``method`` or build
+        ``corruption``, naming the values that would fit."""
+        for error in (refusal("sdn.method", self.registered_method, METHODS.values(), capabilities),
+                      refusal("sdn.corruption", combined(self.corruption), CORRUPTIONS.values(), capabilities)):
+            if error is not None:
+                raise error
+
     def _check_adaptive(self, fail: Callable[[str, str, str], None]) -> None:
         if not self.adaptive:
             return
-        if self.method != "sdn":
-            fail("adaptive", f"the stopping rule watches SDN's two-stage pick, so it needs method='sdn', got "
-                 f"method={self.method!r}", "set --policy.sdn.adaptive=false or --policy.sdn.method=sdn")
+        if not self.registered_method.adaptive:
+            adaptive = [name for name, method in METHODS.items() if method.adaptive]
+            needs = " or ".join(f"method={name!r}" for name in adaptive)
+            fail("adaptive", f"the stopping rule watches SDN's two-stage pick, so it needs {needs}, "
+                 f"got method={self.method!r}",
+                 f"set --policy.sdn.adaptive=false or --policy.sdn.method={'|'.join(adaptive)}")
         if self.num_samples % self.adaptive_round:
             divisors = [d for d in range(1, self.num_samples + 1) if self.num_samples % d == 0]
             fail("adaptive_round", f"must divide num_samples={self.num_samples} (every round has the same "
@@ -227,24 +228,29 @@ class SDNConfig:
         return fewest
 
     @property
+    def registered_method(self) -> Method:
+        """The :data:`~lerobot_sdn.methods.METHODS` entry of ``method``."""
+        return METHODS[self.method]
+
+    @property
     def uses_grounding(self) -> bool:
         """Whether SDN's stage 1 (grounding) runs."""
-        return self.method == "sdn" and self.stages in ("full", "grounding")
+        return self.registered_method.grounds(self)
 
     @property
     def uses_smoothness(self) -> bool:
         """Whether SDN's stage 2 (smoothness) runs."""
-        return self.method == "sdn" and self.stages in ("full", "smoothness")
+        return self.registered_method.smooths(self)
 
     @property
     def uses_negatives(self) -> bool:
-        """Whether candidates are also sampled from the negative observation (SDN's stage 1, PCD)."""
-        return self.uses_grounding or self.method == "pcd"
+        """Whether the method reads the negative observation (so it is built, with masks for ``mask``)."""
+        return self.registered_method.observations(self) is not Observations.REAL
 
     @property
     def num_candidates(self) -> int:
-        """Chunks sampled per environment and observation: 1 for the guidance methods, else ``num_samples``."""
-        return 1 if self.method in GUIDANCE_METHODS else self.num_samples
+        """Chunks sampled per environment and observation (1 for the guidance methods and ``masked_input``)."""
+        return self.registered_method.num_candidates(self)
 
     def horizons(self, chunk_size: int, n_action_steps: int) -> tuple[int, int]:
         """``(grounding_horizon, smoothness_horizon)`` resolved and checked against the policy's chunk."""

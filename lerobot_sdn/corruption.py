@@ -6,13 +6,14 @@ Functions here work on the batch that the policy receives (after lerobot's prepr
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 
 import torch
 from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_STATE
 from torch import Tensor
 
-from lerobot_sdn.config import Corruption
+from lerobot_sdn.capabilities import Capability
 from lerobot_sdn.masking import keys
 
 
@@ -72,15 +73,66 @@ def zero_state(batch: dict) -> dict:
     return negative
 
 
-def negative_observation(batch: dict, corruption: Corruption, image_keys: Iterable[str]) -> dict:
-    """The negative observation of ``batch`` under ``corruption``; ``batch`` itself is not modified."""
-    if corruption == "mask":
-        return zero_fill_objects(batch, image_keys)
-    if corruption == "text":
-        return hide_instruction(batch)
-    if corruption == "state":
-        return zero_state(batch)
-    raise ValueError(f"unknown corruption {corruption!r}")
+@dataclass(frozen=True)
+class Corruption:
+    """One way of taking evidence out of the observation: a value of ``sdn.corruption``."""
+
+    name: str
+    """The value of ``sdn.corruption``."""
+
+    requires: frozenset[Capability]
+    """What the policy must read for the corruption to hide anything."""
+
+    hide: Callable[[dict, list[str]], dict]
+    """``(batch, image_keys) -> negative batch``; ``batch`` itself is not modified."""
+
+
+CORRUPTIONS: dict[str, Corruption] = {
+    corruption.name: corruption
+    for corruption in (
+        Corruption("mask", frozenset({Capability.IMAGES}), zero_fill_objects),
+        Corruption("text", frozenset({Capability.INSTRUCTION}), lambda batch, image_keys: hide_instruction(batch)),
+        Corruption("state", frozenset({Capability.STATE}), lambda batch, image_keys: zero_state(batch)),
+    )
+}
+"""Every single corruption; ``sdn.corruption`` names one, or several joined by ``+`` (``mask+text``)."""
+
+COMBINE = "+"
+
+
+def corruption_parts(spec: str) -> list[Corruption]:
+    """The corruptions that ``spec`` (``mask``, ``mask+text``, ...) applies, in order; ``ValueError`` for an
+    unknown or repeated part."""
+    names = spec.split(COMBINE)
+    unknown = [name for name in names if name not in CORRUPTIONS]
+    if unknown or len(set(names)) != len(names):
+        raise ValueError(f"{spec!r} is not one of {tuple(CORRUPTIONS)} or a combination of distinct ones joined "
+                         f"by {COMBINE!r}")
+    return [CORRUPTIONS[name] for name in names]
+
+
+def combined(spec: str) -> Corruption:
+    """``spec`` as one corruption: it requires what each part does and hides what each part hides, in one
+    negative observation (not one negative per part)."""
+    parts = corruption_parts(spec)
+
+    def hide(batch: dict, image_keys: list[str]) -> dict:
+        for part in parts:
+            batch = part.hide(batch, image_keys)
+        return batch
+
+    return Corruption(spec, frozenset().union(*(part.requires for part in parts)), hide)
+
+
+def hides_objects(spec: str) -> bool:
+    """Whether ``spec`` zero-fills object pixels, so that the negative needs object masks."""
+    return CORRUPTIONS["mask"] in corruption_parts(spec)
+
+
+def negative_observation(batch: dict, corruption: str, image_keys: Iterable[str]) -> dict:
+    """The negative observation of ``batch`` under ``corruption`` (one or several joined by ``+``); ``batch``
+    itself is not modified."""
+    return combined(corruption).hide(batch, list(image_keys))
 
 
 def stack_observations(first: dict, second: dict) -> dict:

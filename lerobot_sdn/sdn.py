@@ -6,7 +6,6 @@ module knows the math, and the policy classes only route ``predict_action_chunk`
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import logging
 import time
@@ -19,10 +18,10 @@ from torch import Tensor
 
 from lerobot_sdn.adapters.base import CandidateSampler, candidate_rounds, draw_noise
 from lerobot_sdn.compile import for_compile_model
-from lerobot_sdn.corruption import negative_observation, stack_observations
+from lerobot_sdn.corruption import hides_objects, negative_observation, stack_observations
 from lerobot_sdn.finite import check_candidates, check_observation
 from lerobot_sdn.masking.missing import missing_objects
-from lerobot_sdn.methods import METHODS, Choice, Method
+from lerobot_sdn.methods import Choice, Method, Observations
 from lerobot_sdn.selection import SelectionResult, pick_settled
 
 logger = logging.getLogger("lerobot_sdn")
@@ -95,7 +94,7 @@ class SelectedDiffusionNoise:
         if sdn is not None and sdn.enable:
             # a method the model cannot run (guidance layers it lacks, a loop it cannot guide) is a setting
             # error now, when the policy is built, not at the first step of the first episode
-            METHODS[sdn.method].sampler(sampler, sdn, self.generator)
+            sdn.registered_method.sampler(sampler, sdn, self.generator)
 
     def noise_shape(self, batch_size: int) -> tuple[int, int, int, int]:
         """Shape of the candidate noises for ``batch_size`` environments."""
@@ -133,13 +132,16 @@ class SelectedDiffusionNoise:
         if unknown:
             raise TypeError(f"SDN got unexpected keyword arguments {sorted(unknown)}")
         check_observation(batch)
-        masked = sdn.uses_negatives and sdn.corruption == "mask"
+        masked = sdn.uses_negatives and hides_objects(sdn.corruption)
         missing = missing_objects(batch, image_keys, sdn.masking) if masked else None
 
-        method = METHODS[sdn.method]
+        method = sdn.registered_method
         sampler = self._sampler(method)
+        observations = method.observations(sdn)
         observation, noises = batch, noise
-        if sdn.uses_negatives:
+        if observations is Observations.NEGATIVE:
+            observation = negative_observation(batch, sdn.corruption, image_keys)
+        elif observations is Observations.REAL_AND_NEGATIVE:
             observation = stack_observations(batch, negative_observation(batch, sdn.corruption, image_keys))
             noises = torch.cat([noise, noise])
             prev = rtc_kwargs.get("prev_chunk_left_over")
@@ -160,24 +162,26 @@ class SelectedDiffusionNoise:
         observations, then their negatives when the method uses them): the one round of fixed N, or, with
         adaptive N, rounds until the pick has settled (:func:`~lerobot_sdn.selection.pick_settled`)."""
         sdn = self.policy_config.sdn
-        missing = self._environments_without_masks(missing)
         positives = negatives = None
         selections: list[SelectionResult] = []
         for chunks in rounds:
             first = 0 if positives is None else positives.shape[1]
             check_candidates("real", chunks[:b], first)
             positives = _extended(positives, chunks[:b])
-            if sdn.uses_negatives:
+            if method.observations(sdn) is Observations.REAL_AND_NEGATIVE:
                 check_candidates("negative", chunks[b:], first)
                 negatives = _extended(negatives, chunks[b:])
             if sdn.adaptive and positives.shape[1] < sdn.fewest_candidates:
                 continue  # too few candidates for the selection yet
             choice = method.choose(positives, negatives, sdn, horizons, self.generator)
             if missing is not None:
-                choice = self._without_grounding(choice, missing.to(positives.device), positives, horizons)
+                choice = method.without_grounding(choice, missing.to(positives.device), positives, sdn, horizons)
             selections.append(choice.selection)
             if sdn.adaptive and pick_settled(selections, sdn.adaptive_patience):
                 break
+        if missing is not None:
+            logger.warning("SDN: no object mask for environments %s, stage 1 skipped for them",
+                           missing.nonzero()[:, 0].tolist())
         return positives, negatives, choice
 
     def _sampler(self, method: Method) -> CandidateSampler:
@@ -201,34 +205,3 @@ class SelectedDiffusionNoise:
         if description is not None:
             logger.info(description)
         return sampler
-
-    def _environments_without_masks(self, missing: Tensor | None) -> Tensor | None:
-        """``missing`` (from :func:`~lerobot_sdn.masking.missing.missing_objects`) as the environments whose stage 1
-        is skipped; an error for methods that cannot do without it."""
-        if missing is None:
-            return None
-        envs = missing.nonzero()[:, 0].tolist()
-        method = self.policy_config.sdn.method
-        if method != "sdn":
-            raise RuntimeError(f"object masks are missing for environments {envs} and sdn.method={method!r} "
-                               "cannot run without them; set --policy.sdn.masking.on_missing_object=error to stop "
-                               "at the masking step instead")
-        logger.warning("SDN: no object mask for environments %s, stage 1 skipped for them", envs)
-        return missing
-
-    def _without_grounding(
-        self, choice: Choice, missing: Tensor, positives: Tensor, horizons: tuple[int, int]
-    ) -> Choice:
-        """The ``missing`` environments have no object to hide (see :mod:`lerobot_sdn.masking.missing`: their
-        negatives say nothing): those run stage 2 alone, as ``masking.on_missing_object='smoothness_only'`` allows."""
-        sdn = self.policy_config.sdn
-        fallback = METHODS["sdn"].choose(positives, None, dataclasses.replace(sdn, stages="smoothness"), horizons,
-                                         self.generator)
-        keep, grounded = missing[:, None], choice.selection
-        selection = SelectionResult(
-            index=torch.where(missing, fallback.selection.index, grounded.index),
-            grounding=grounded.grounding.masked_fill(keep, float("nan")),
-            smoothness=torch.where(keep, fallback.selection.smoothness, grounded.smoothness),
-            shortlist=grounded.shortlist,
-        )
-        return Choice(torch.where(keep[..., None], fallback.chunk, choice.chunk), selection)

@@ -43,12 +43,14 @@ class SelectionResult:
         smoothness: ``(B, N)`` smoothness score of the candidates stage 2 compared (NaN for the others and
             when stage 2 is off).
         shortlist: ``(B, M)`` candidates kept by stage 1, best first (all ``N`` when stage 1 is off).
+        density: ``(B, N)`` :func:`density_scores` of every candidate, for the density pick; ``None`` otherwise.
     """
 
     index: Tensor
     grounding: Tensor
     smoothness: Tensor
     shortlist: Tensor
+    density: Tensor | None = None
 
 
 def _flatten(chunks: Tensor) -> Tensor:
@@ -58,6 +60,14 @@ def _flatten(chunks: Tensor) -> Tensor:
 def _check_chunks(name: str, chunks: Tensor) -> None:
     if chunks.ndim != 4:
         raise ValueError(f"{name} must have shape (B, N, L, D), got {tuple(chunks.shape)}")
+
+
+def _nearest_other_positives(pos: Tensor, k: int) -> Tensor:
+    """``(B, N, k)`` ascending distances of each flattened positive to its ``k`` nearest other positives."""
+    to_pos = torch.cdist(pos, pos)
+    # A candidate is not its own neighbour.
+    to_pos = to_pos.masked_fill(torch.eye(pos.shape[1], dtype=torch.bool, device=pos.device), float("inf"))
+    return to_pos.topk(k, dim=-1, largest=False).values
 
 
 def knn_distances(positives: Tensor, negatives: Tensor, k: int) -> tuple[Tensor, Tensor]:
@@ -73,11 +83,17 @@ def knn_distances(positives: Tensor, negatives: Tensor, k: int) -> tuple[Tensor,
         raise ValueError(f"knn_k={k} must be in [1, {min(n_pos - 1, n_neg)}] for {n_pos} positive and {n_neg} "
                          "negative candidates")
     pos, neg = _flatten(positives), _flatten(negatives)
-    to_neg = torch.cdist(pos, neg)
-    to_pos = torch.cdist(pos, pos)
-    # A candidate is not its own neighbour.
-    to_pos = to_pos.masked_fill(torch.eye(n_pos, dtype=torch.bool, device=pos.device), float("inf"))
-    return (to_neg.topk(k, dim=-1, largest=False).values, to_pos.topk(k, dim=-1, largest=False).values)
+    return torch.cdist(pos, neg).topk(k, dim=-1, largest=False).values, _nearest_other_positives(pos, k)
+
+
+def density_scores(positives: Tensor, k: int) -> Tensor:
+    """``(B, N)`` how densely each positive's neighbourhood is populated: minus its mean L2 distance to its
+    ``k`` nearest other positives (flattened chunks), so higher is denser. The term of the paper's grounding
+    score that reads the positives alone; the density pick executes its argmax, with no negative set."""
+    _check_chunks("positives", positives)
+    if not 0 < k < positives.shape[1]:
+        raise ValueError(f"knn_k={k} must be in [1, {positives.shape[1] - 1}] for {positives.shape[1]} candidates")
+    return -_nearest_other_positives(_flatten(positives), k).mean(-1)
 
 
 def grounding_scores(positives: Tensor, negatives: Tensor, k: int, score: Score = "paper") -> Tensor:

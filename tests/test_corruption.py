@@ -65,3 +65,17 @@ def test_stack_observations_puts_the_second_after_the_first():
 def test_mask_key_rejects_non_image_keys():
     with pytest.raises(ValueError, match="not a camera key"):
         mask_key("observation.state")
+
+
+def test_a_combined_corruption_hides_every_part_in_one_negative():
+    obs = batch()
+    mask = torch.zeros(2, 1, 4, 5)
+    mask[:, 0, 0, 1] = 1
+    obs[mask_key(IMAGE)] = mask
+    neg = negative_observation(obs, "mask+text", [IMAGE])
+    expected_image = obs[IMAGE].clone()
+    expected_image[:, :, 0, 1] = 0
+    assert torch.equal(neg[IMAGE], expected_image)
+    assert torch.equal(neg["observation.language.attention_mask"], torch.zeros(2, 6, dtype=torch.bool))
+    assert neg["observation.state"] is obs["observation.state"]  # not a part: untouched
+    assert obs["observation.language.attention_mask"].all() and obs[IMAGE].min() > 0

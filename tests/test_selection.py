@@ -5,8 +5,11 @@ import math
 import pytest
 import torch
 
+from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.methods import METHODS
 from lerobot_sdn.selection import (
     SelectionResult,
+    density_scores,
     grounding_scores,
     jerk_rms,
     official_smoothness,
@@ -211,3 +214,24 @@ def test_pick_settled_on_constructed_candidates_in_rounds_of_one():
     assert not pick_settled(rounds[:2])  # the second candidate took over
     assert pick_settled(rounds[:3])  # the third left the pick alone: patience 1 stops at 3 candidates...
     assert not pick_settled(rounds[:3], patience=2) and not pick_settled(rounds, patience=2)  # ...2 does not
+
+
+def test_density_pick_by_hand():
+    # 1-D candidates 0, 1, 3, 10 with k = 2: mean distance to the two nearest others 2, 1.5, 2.5, 8
+    positives = chunks([0.0, 1.0, 3.0, 10.0])
+    torch.testing.assert_close(density_scores(positives, 2), -torch.tensor([[2.0, 1.5, 2.5, 8.0]]))
+    choice = METHODS["density"].choose(positives, None, SDNConfig(num_samples=4, knn_k=2), (1, 1), None)
+    assert int(choice.selection.index) == 1 and float(choice.chunk) == 1.0
+    assert choice.selection.grounding.isnan().all() and choice.selection.smoothness.isnan().all()
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_density_matches_loop_reference_on_the_grounding_horizon(k):
+    positives = torch.randn(2, 6, 5, 3, generator=torch.Generator().manual_seed(k))
+    choice = METHODS["density"].choose(positives, None, SDNConfig(num_samples=6, knn_k=k), (3, 5), None)
+    head = positives[:, :, :3]
+    reference = torch.tensor([[-sum(sorted(float((head[b, i] - head[b, j]).pow(2).sum().sqrt())
+                                           for j in range(6) if j != i)[:k]) / k for i in range(6)]
+                              for b in range(2)])
+    torch.testing.assert_close(choice.selection.density, reference)
+    assert torch.equal(choice.selection.index, reference.argmax(-1))

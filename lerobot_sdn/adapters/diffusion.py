@@ -30,6 +30,7 @@ from lerobot.utils.constants import OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix, refuse_rtc
+from lerobot_sdn.capabilities import Capabilities, Capability
 
 
 def step_noise_seed(initial_noise: Tensor) -> int:
@@ -68,6 +69,12 @@ def with_history(batch: dict[str, Any], frame_ndims: dict[str, int], n_obs_steps
 
 class DiffusionCandidateSampler:
     """lerobot's Diffusion Policy seen as ``noise -> chunk``; the noise covers the whole predicted horizon."""
+
+    capabilities = Capabilities("diffusion", frozenset({Capability.IMAGES, Capability.STATE}), {
+        Capability.INSTRUCTION: "Diffusion Policy reads no instruction",
+        Capability.EULER_VELOCITY: "Diffusion Policy denoises with its own DDPM/DDIM loop over a 1-D UNet",
+        Capability.EXPERT_LAYERS: "Diffusion Policy's 1-D UNet has no transformer action expert",
+    })
 
     lerobot_compiled_denoiser = "DiffusionModel.unet"
     """With ``compile_model=true`` lerobot compiles the UNet when it builds the model, and :meth:`velocity`

@@ -28,6 +28,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_LANGUAGE_ATTENTION_M
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix
+from lerobot_sdn.capabilities import Capabilities, Capability
 from lerobot_sdn.masking.keys import MASKS_PREFIX
 
 SDN_GROOT_INPUTS = "sdn_groot_inputs"
@@ -93,6 +94,11 @@ def sdn_observation(batch: dict[str, Any]) -> dict[str, Any]:
 
 class GrootCandidateSampler:
     """GR00T N1.7 seen as ``noise -> chunk``; the noise covers the action head's whole horizon and width."""
+
+    capabilities = Capabilities("groot", frozenset({Capability.IMAGES, Capability.INSTRUCTION, Capability.STATE}), {
+        Capability.EULER_VELOCITY: "GR00T integrates its flow with its own loop over discretised time steps",
+        Capability.EXPERT_LAYERS: "GR00T's DiT blocks are not hooked by the plugin",
+    })
 
     def __init__(self, policy: Any) -> None:
         self.policy = policy

@@ -11,9 +11,10 @@ from typing import Any
 import torch
 from lerobot.policies.common.vla_utils import make_att_2d_masks, prepare_attention_masks_4d
 from lerobot.utils.constants import ACTION, OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
-from torch import Tensor
+from torch import Tensor, nn
 
 from lerobot_sdn.adapters.base import LeRobotFlowMatchingSampler, Prefix
+from lerobot_sdn.capabilities import Capabilities, Capability
 
 
 def _prefill(model: Any, prefix_embs: Tensor, pad_masks: Tensor, att_masks: Tensor) -> Any:
@@ -55,12 +56,24 @@ class PaliGemmaCandidateSampler(LeRobotFlowMatchingSampler):
     def decode(self, x: Tensor) -> Tensor:
         return x[..., : self.policy.config.output_features[ACTION].shape[0]]
 
+    def expert_layers(self) -> nn.ModuleList:
+        """The Gemma action expert's decoder layers, which the WNG and ACG branches hook into."""
+        return self.policy.model.paligemma_with_expert.gemma_expert.model.layers
+
 
 class PI0CandidateSampler(PaliGemmaCandidateSampler):
     """PI0: the padded state goes to the action expert with every denoising step."""
 
     passes_state = True
+    capabilities = Capabilities("pi0", frozenset(Capability))
 
 
 class PI05CandidateSampler(PaliGemmaCandidateSampler):
     """PI05: the discretised state is part of the prompt, so the prefix alone conditions the expert."""
+
+    capabilities = Capabilities(
+        "pi05", frozenset({Capability.IMAGES, Capability.EULER_VELOCITY, Capability.EXPERT_LAYERS}), {
+            Capability.INSTRUCTION: "PI05 tokenises the state into the same prompt as the instruction, so hiding "
+            "the instruction would hide the state too",
+            Capability.STATE: "PI05 reads the state only as prompt tokens, written before the policy sees the batch",
+        })

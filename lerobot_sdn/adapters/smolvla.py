@@ -10,10 +10,15 @@ from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TO
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import LeRobotFlowMatchingSampler, Prefix
+from lerobot_sdn.capabilities import Capabilities, Capability
 
 
 class SmolVLACandidateSampler(LeRobotFlowMatchingSampler):
     """SmolVLA seen as ``noise -> chunk``; the state is a prefix token, so only the cache is carried."""
+
+    capabilities = Capabilities(
+        "smolvla", frozenset(Capability) - {Capability.EXPERT_LAYERS},
+        {Capability.EXPERT_LAYERS: "SmolVLA computes its expert layers inline, not as modules hooks can change"})
 
     @property
     def num_steps(self) -> int:

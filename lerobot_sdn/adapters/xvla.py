@@ -25,6 +25,7 @@ from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TO
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix, refuse_rtc
+from lerobot_sdn.capabilities import Capabilities, Capability
 
 
 def hidden_tokens_as_padding(batch: dict[str, Any], pad_token_id: int) -> dict[str, Any]:
@@ -49,6 +50,13 @@ def hidden_tokens_as_padding(batch: dict[str, Any], pad_token_id: int) -> dict[s
 
 class XVLACandidateSampler:
     """lerobot's X-VLA seen as ``noise -> chunk``; the noise covers the chunk at the model's action width."""
+
+    capabilities = Capabilities("xvla", frozenset({Capability.IMAGES, Capability.INSTRUCTION, Capability.STATE}), {
+        Capability.EULER_VELOCITY: "X-VLA integrates with its own loop over the transformer's clean-chunk "
+        "predictions",
+        Capability.EXPERT_LAYERS: "X-VLA has no PaliGemma action expert whose layers or attention mask could be "
+        "changed",
+    })
 
     def __init__(self, policy: Any) -> None:
         self.policy = policy

@@ -22,7 +22,6 @@ import torch
 from torch import Tensor, nn
 
 from lerobot_sdn.adapters.base import CandidateSampler, Prefix, WrappedSampler, draw_noise
-from lerobot_sdn.adapters.paligemma import PaliGemmaCandidateSampler, PI05CandidateSampler
 from lerobot_sdn.corruption import hide_instruction
 from lerobot_sdn.errors import SDNConfigError
 
@@ -76,19 +75,9 @@ def _sub_prefix(prefix: Prefix, tag: str) -> Prefix | None:
     return Prefix(tensors, prefix.batch_size) if tensors else None
 
 
-def action_expert_layers(sampler: CandidateSampler, method: str) -> nn.ModuleList:
-    """Decoder layers of the policy's action expert, for branches that hook into them."""
-    if isinstance(sampler, PaliGemmaCandidateSampler):
-        return sampler.policy.model.paligemma_with_expert.gemma_expert.model.layers
-    raise SDNConfigError(
-        "sdn.method", f"{method!r} hooks into the action expert's decoder layers, which only the PaliGemma "
-        f"policies (pi0, pi05) run as modules; {type(sampler).__name__} computes its layers inline",
-        "use sdn, cfg, pcd or best_of_n_random for this policy"
-    )
-
-
 def _chosen_layers(sampler: CandidateSampler, method: str, indices: list[int]) -> list[nn.Module]:
-    layers = action_expert_layers(sampler, method)
+    # an adapter with Capability.EXPERT_LAYERS has expert_layers(); the method's requirements were checked
+    layers = sampler.expert_layers()
     if max(indices) >= len(layers):
         raise SDNConfigError(
             f"sdn.{method}.layers", f"the action expert has {len(layers)} layers (0..{len(layers) - 1}), got "
@@ -109,13 +98,6 @@ def _pre_hooks(modules: list[nn.Module], hook: Any) -> Iterator[None]:
 
 class UnconditionalBranch:
     """CFG: the same observation with the instruction tokens hidden from attention."""
-
-    def __init__(self, sampler: CandidateSampler) -> None:
-        if isinstance(sampler, PI05CandidateSampler):
-            raise SDNConfigError(
-                "sdn.method", "'cfg' is not available for pi05: its prompt carries the discretised state, so "
-                "hiding the instruction tokens would hide the state too", "use sdn, wng, acg, pcd or best_of_n_random"
-            )
 
     def observation(self, batch: dict[str, Any]) -> dict[str, Any]:
         return hide_instruction(batch)

@@ -96,11 +96,7 @@ def step_diagnostics(step: SDNStep, policy_config: Any) -> StepDiagnostics:
     margin = _defined(grounding_margin(step.selection.grounding, step.selection.index))
     if not sdn.uses_smoothness:
         return StepDiagnostics(margin, none, spread)
-    smoothness_only = dataclasses.replace(sdn, stages="smoothness")
-    horizons = policy_config.sdn_horizons()
-    without_stage1 = (
-        METHODS["sdn"].choose(step.positives, None, smoothness_only, horizons, None).selection.index
-    )
+    without_stage1 = METHODS["sdn"].smoothest(step.positives, sdn, policy_config.sdn_horizons()).selection.index
     return StepDiagnostics(margin, (step.selection.index != without_stage1).tolist(), spread)
 
 

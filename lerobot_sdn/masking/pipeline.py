@@ -13,6 +13,7 @@ from typing import Any
 
 from lerobot.processor import AddBatchDimensionProcessorStep, DataProcessorPipeline
 
+from lerobot_sdn.corruption import hides_objects
 from lerobot_sdn.masking.episodes import register_for_episodes
 from lerobot_sdn.masking.step import ObjectMaskingStep
 from lerobot_sdn.runtime_steps import RuntimeStepsPipeline, insert_runtime_step
@@ -86,7 +87,7 @@ def with_masking_step(preprocessor: DataProcessorPipeline, policy_config: Any) -
     """``preprocessor`` with the masking step when the policy's SDN grounds with object masks that nobody
     else provides (``--policy.sdn.masking.source=observation``: the caller does), else unchanged."""
     sdn = policy_config.sdn
-    grounds_on_masks = sdn.enable and sdn.corruption == "mask" and sdn.uses_negatives
+    grounds_on_masks = sdn.enable and sdn.uses_negatives and hides_objects(sdn.corruption)
     if not grounds_on_masks or sdn.masking.source == "observation":
         return preprocessor
     return insert_masking_step(

@@ -21,8 +21,8 @@ from lerobot.utils.constants import ACTION
 from torch import Tensor
 
 from lerobot_sdn import integration
+from lerobot_sdn.capabilities import Capabilities
 from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.episodes import notify_episode_start
 from lerobot_sdn.masking.pipeline import with_masking_step
 from lerobot_sdn.persistence import save_sdn_config
@@ -36,11 +36,9 @@ class SDNConfigFields:
     sdn: SDNConfig = field(default_factory=SDNConfig)
     """Selected Diffusion Noise settings (``--policy.sdn.*``); stored in ``sdn_config.json``, not config.json."""
 
-    unsupported_corruptions: ClassVar[dict[str, str]] = {}
-    """Corruptions this policy type cannot build, with the reason given to the user."""
-
-    unsupported_methods: ClassVar[dict[str, str]] = {}
-    """Values of ``sdn.method`` this policy type cannot run, with the reason given to the user."""
+    sdn_adapter: ClassVar[type]
+    """The family's adapter (:mod:`lerobot_sdn.adapters`): the policy samples candidates through it, and its
+    ``capabilities`` say which methods and corruptions this policy type can run."""
 
     def __post_init__(self) -> None:
         super().__post_init__()  # type: ignore[misc]
@@ -53,11 +51,12 @@ class SDNConfigFields:
         action = self.output_features.get(ACTION)  # type: ignore[attr-defined]
         self.sdn.check_for_policy(self.sdn_candidate_length, self.n_action_steps,  # type: ignore[attr-defined]
                                   None if action is None else action.shape[0])
-        for name, unsupported in (("corruption", self.unsupported_corruptions), ("method", self.unsupported_methods)):
-            value = getattr(self.sdn, name)
-            if value in unsupported:
-                raise SDNConfigError(f"sdn.{name}", f"{value!r} is not available for {self.type}: "  # type: ignore[attr-defined]
-                                     f"{unsupported[value]}", f"choose another --policy.sdn.{name}")
+        self.sdn.check_fits(self.sdn_capabilities())
+
+    def sdn_capabilities(self) -> Capabilities:
+        """What this policy can do for SDN's methods and corruptions: its adapter's capabilities, narrowed
+        where one of its settings takes one away."""
+        return self.sdn_adapter.capabilities
 
     @property
     def sdn_candidate_length(self) -> int:
@@ -122,11 +121,9 @@ class SDNStepListener(Protocol):
 class SDNPolicyMixin:
     """Gives a lerobot flow-matching policy an SDN runner; mixed in before the lerobot class.
 
-    Subclasses name their adapter in ``candidate_sampler_class`` and send their chunk-producing method through
-    :meth:`sdn_step` when ``config.sdn.enable`` is set.
+    Subclasses send their chunk-producing method through :meth:`sdn_step` when ``config.sdn.enable`` is set;
+    the adapter is the one their config names (``sdn_adapter``).
     """
-
-    candidate_sampler_class: ClassVar[type]
 
     @property
     def sdn_enabled(self) -> bool:
@@ -138,7 +135,7 @@ class SDNPolicyMixin:
         if isinstance(config, SDNConfigFields):
             config.check_sdn()  # the features are final now
         super().__init__(config, *args, **kwargs)  # type: ignore[call-arg]
-        self.sdn_runner = SelectedDiffusionNoise(self.candidate_sampler_class(self), config)
+        self.sdn_runner = SelectedDiffusionNoise(config.sdn_adapter(self), config)
         self.last_sdn_step: SDNStep | None = None
         self.sdn_step_listeners: list[SDNStepListener] = []
         """Observers of this policy (see :class:`SDNStepListener`): lerobot-eval's metrics recorder, the

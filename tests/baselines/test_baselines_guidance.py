@@ -134,9 +134,6 @@ def test_weight_zero_reproduces_the_plain_sampler_exactly(tiny_checkpoints, poli
 @pytest.mark.parametrize(
     ("policy_type", "method", "message"),
     [
-        ("pi05", "cfg", "not available for pi05"),
-        ("smolvla", "wng", "decoder layers"),
-        ("smolvla", "acg", "decoder layers"),
         ("pi0", "acg", r"sdn.acg.layers: the action expert has 2 layers \(0..1\), got \[7, 9, 11\]"),
         ("pi0", "wng", r"sdn.wng.layers: the action expert has 2 layers \(0..1\), got \[7, 9, 11\]"),
     ],

@@ -202,21 +202,6 @@ def test_single_frames_need_a_policy_that_reads_one(tiny_diffusion):
         policy.predict_action_chunk(frames(folder, cfg, 1)[0])
 
 
-@pytest.mark.parametrize("method", ["cfg", "wng", "acg"])
-def test_guidance_baselines_are_refused_with_the_reason(tiny_diffusion, method):
-    with pytest.raises(Exception) as caught:
-        load(tiny_diffusion["DDIM"], "--sdn.enable=true", f"--sdn.method={method}")
-    message = str(caught.value) + str(caught.value.__cause__ or "")
-    assert f"sdn.method: '{method}' is not available for diffusion" in message
-    assert "use sdn, pcd or best_of_n_random" in message
-
-
-def test_text_corruption_is_refused(tiny_diffusion):
-    with pytest.raises(Exception) as caught:
-        load(tiny_diffusion["DDIM"], "--sdn.enable=true", "--sdn.corruption=text")
-    assert "reads no instruction" in str(caught.value) + str(caught.value.__cause__ or "")
-
-
 @pytest.mark.parametrize("method", ["pcd", "best_of_n_random"])
 def test_selecting_baselines_run(tiny_diffusion, method):
     folder = tiny_diffusion["DDPM"]
@@ -232,3 +217,28 @@ def test_rtc_is_refused_in_one_sentence(tiny_diffusion):
     observation = history(frames(folder, cfg, cfg.n_obs_steps, b=1))
     with pytest.raises(ValueError, match="Diffusion Policy has no RTC; run it with --inference.type=sync"):
         policy.sdn_step(observation, inference_delay=2, prev_chunk_left_over=torch.zeros(1, 4, 14))
+
+
+def test_masked_input_is_lerobots_sampler_on_the_masked_observation(checkpoint):
+    _, folder = checkpoint
+    sdn, cfg = load(folder, "--sdn.enable=true", "--sdn.method=masked_input")
+    vanilla = LeRobotDiffusionPolicy.from_pretrained(folder, config=cfg).eval()
+    observation = history(frames(folder, cfg, cfg.n_obs_steps))
+    noise = torch.randn(2, 1, cfg.horizon, 14, generator=torch.Generator().manual_seed(3))
+    step = sdn.sdn_step(observation, noise)
+    assert step.negatives is None and step.num_candidates == 1 and step.method == "masked_input"
+    negative = negative_observation(observation, "mask", [IMAGE])
+    for b in range(2):
+        masked = lerobot_chunk(vanilla, cfg, one_env(negative, b), noise[b : b + 1, 0])
+        real = lerobot_chunk(vanilla, cfg, one_env(observation, b), noise[b : b + 1, 0])
+        torch.testing.assert_close(step.chunk[b, : cfg.n_action_steps], masked[0], atol=1e-5, rtol=1e-4)
+        assert not torch.allclose(masked, real)  # the mask reached the model
+
+
+def test_density_pick_samples_only_the_real_candidates(tiny_diffusion):
+    folder = tiny_diffusion["DDIM"]
+    sdn, cfg = load(folder, *SDN4, "--sdn.method=density")
+    step = sdn.sdn_step(history(frames(folder, cfg, cfg.n_obs_steps)))
+    assert step.negatives is None and step.positives.shape[:2] == (2, 4)
+    densest = step.selection.density.argmax(-1)
+    torch.testing.assert_close(step.chunk, step.positives[torch.arange(2), densest])

@@ -198,11 +198,3 @@ def test_bf16_autocast_candidates_equal_lerobots(folder, monkeypatch):
             expected = vanilla.predict_action_chunk(dict(batch))
         torch.testing.assert_close(sdn.last_sdn_step.positives[:, i, : cfg.n_action_steps], expected.float())
 
-
-@pytest.mark.parametrize("method", ["cfg", "wng", "acg"])
-def test_guidance_baselines_are_refused_with_the_reason(folder, method):
-    """They would run lerobot's Euler loop with float times through a head that reads discretised steps."""
-    with pytest.raises(Exception) as caught:
-        load(folder, "--sdn.enable=true", f"--sdn.method={method}")
-    message = str(caught.value) + str(caught.value.__cause__ or "")
-    assert f"sdn.method: '{method}' is not available for groot" in message and "own loop" in message

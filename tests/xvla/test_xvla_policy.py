@@ -141,13 +141,6 @@ def _refusal(folder, *flags):
     return str(caught.value) + str(caught.value.__cause__ or "")
 
 
-@pytest.mark.parametrize("method", ["cfg", "wng", "acg"])
-def test_guidance_baselines_are_refused_with_the_reason(tiny_xvla, method):
-    message = _refusal(tiny_xvla, "--sdn.enable=true", f"--sdn.method={method}")
-    assert f"sdn.method: '{method}' is not available for xvla" in message
-    assert "X-VLA integrates with its own loop" in message and "use sdn, pcd or best_of_n_random" in message
-
-
 def test_state_corruption_needs_a_policy_that_reads_the_state(tiny_xvla):
     message = _refusal(tiny_xvla, "--sdn.enable=true", "--sdn.corruption=state", "--use_proprio=false")
     assert "sdn.corruption: 'state'" in message and "use_proprio=false" in message

@@ -1,10 +1,10 @@
 """``--policy.type=diffusion`` with ``--policy.sdn.*``."""
 
 from dataclasses import dataclass
-from typing import ClassVar
 
 from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig as LeRobotDiffusionConfig
 
+from lerobot_sdn.adapters.diffusion import DiffusionCandidateSampler
 from lerobot_sdn.policies.common import SDNConfigFields, take_over_registry_slot
 
 
@@ -12,17 +12,7 @@ from lerobot_sdn.policies.common import SDNConfigFields, take_over_registry_slot
 class DiffusionConfig(SDNConfigFields, LeRobotDiffusionConfig):
     """lerobot's Diffusion Policy configuration plus ``sdn``."""
 
-    unsupported_corruptions: ClassVar[dict[str, str]] = {
-        "text": "Diffusion Policy reads no instruction; use mask (or state)",
-    }
-    unsupported_methods: ClassVar[dict[str, str]] = {
-        "cfg": "its unconditional branch hides the instruction, and Diffusion Policy reads none; use sdn, pcd or "
-        "best_of_n_random",
-        "wng": "it perturbs a transformer action expert's hidden states, and Diffusion Policy denoises with a 1-D "
-        "UNet; use sdn, pcd or best_of_n_random",
-        "acg": "it rewires the action expert's self-attention, and Diffusion Policy's 1-D UNet has none; use sdn, "
-        "pcd or best_of_n_random",
-    }
+    sdn_adapter = DiffusionCandidateSampler
 
     @property
     def sdn_candidate_length(self) -> int:

@@ -8,7 +8,7 @@ from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy as LeR
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
-from lerobot_sdn.adapters.diffusion import DiffusionCandidateSampler, with_history
+from lerobot_sdn.adapters.diffusion import with_history
 from lerobot_sdn.corruption import mask_key
 from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
 from lerobot_sdn.policies.common import SDNPolicyMixin
@@ -24,7 +24,6 @@ class DiffusionPolicy(SDNPolicyMixin, LeRobotDiffusionPolicy):
 
     config_class = DiffusionConfig
     name = "diffusion"
-    candidate_sampler_class = DiffusionCandidateSampler
 
     @property
     def _mask_keys(self) -> list[str]:

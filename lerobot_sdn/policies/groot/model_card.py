@@ -10,14 +10,16 @@ import json
 import draccus
 
 from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.corruption import corruption_parts
 from lerobot_sdn.persistence import SDN_CONFIG_NAME
 
 
 def sdn_model_card_section(sdn: SDNConfig, repo_id: str | None) -> str:
     """Markdown for the end of the model card: what the sidecar holds, how it loads, how to turn SDN on."""
     path = repo_id or "<this repository>"
-    negative = {"mask": "the task objects zero-filled in the cameras", "text": "the instruction hidden",
-                "state": "the normalised state zeroed"}[sdn.corruption]
+    hidden = {"mask": "the task objects zero-filled in the cameras", "text": "the instruction hidden",
+              "state": "the normalised state zeroed"}
+    negative = ", ".join(hidden[part.name] for part in corruption_parts(sdn.corruption))
     return f"""
 
 ## Selected Diffusion Noise (SDN)

@@ -6,7 +6,7 @@ import torch
 from lerobot.policies.groot.modeling_groot import GrootPolicy as LeRobotGrootPolicy
 from torch import Tensor
 
-from lerobot_sdn.adapters.groot import GrootCandidateSampler, sdn_observation
+from lerobot_sdn.adapters.groot import sdn_observation
 from lerobot_sdn.policies.common import SDNChunkPolicyMixin
 from lerobot_sdn.policies.groot.configuration_groot import GrootConfig
 from lerobot_sdn.policies.groot.model_card import sdn_model_card_section
@@ -22,7 +22,6 @@ class GrootPolicy(SDNChunkPolicyMixin, LeRobotGrootPolicy):
 
     config_class = GrootConfig
     name = "groot"
-    candidate_sampler_class = GrootCandidateSampler
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Any) -> Tensor:

@@ -2,7 +2,6 @@
 
 from lerobot.policies.pi0.modeling_pi0 import PI0Policy as LeRobotPI0Policy
 
-from lerobot_sdn.adapters.paligemma import PI0CandidateSampler
 from lerobot_sdn.policies.common import SDNChunkPolicyMixin
 from lerobot_sdn.policies.pi0.configuration_pi0 import PI0Config
 
@@ -12,4 +11,3 @@ class PI0Policy(SDNChunkPolicyMixin, LeRobotPI0Policy):
 
     config_class = PI0Config
     name = "pi0"
-    candidate_sampler_class = PI0CandidateSampler

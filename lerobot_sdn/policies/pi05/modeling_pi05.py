@@ -2,7 +2,6 @@
 
 from lerobot.policies.pi05.modeling_pi05 import PI05Policy as LeRobotPI05Policy
 
-from lerobot_sdn.adapters.paligemma import PI05CandidateSampler
 from lerobot_sdn.policies.common import SDNChunkPolicyMixin
 from lerobot_sdn.policies.pi05.configuration_pi05 import PI05Config
 
@@ -12,4 +11,3 @@ class PI05Policy(SDNChunkPolicyMixin, LeRobotPI05Policy):
 
     config_class = PI05Config
     name = "pi05"
-    candidate_sampler_class = PI05CandidateSampler

@@ -5,7 +5,6 @@ from typing import Any
 from lerobot.policies.smolvla.modeling_smolvla import SmolVLAPolicy as LeRobotSmolVLAPolicy
 from torch import Tensor
 
-from lerobot_sdn.adapters.smolvla import SmolVLACandidateSampler
 from lerobot_sdn.policies.common import SDNPolicyMixin
 from lerobot_sdn.policies.smolvla.configuration_smolvla import SmolVLAConfig
 
@@ -16,7 +15,6 @@ class SmolVLAPolicy(SDNPolicyMixin, LeRobotSmolVLAPolicy):
 
     config_class = SmolVLAConfig
     name = "smolvla"
-    candidate_sampler_class = SmolVLACandidateSampler
 
     def _get_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None, **kwargs: Any) -> Tensor:
         if not self.sdn_enabled:

@@ -4,7 +4,6 @@ import torch
 from lerobot.policies.xvla.modeling_xvla import XVLAPolicy as LeRobotXVLAPolicy
 from torch import Tensor
 
-from lerobot_sdn.adapters.xvla import XVLACandidateSampler
 from lerobot_sdn.policies.common import SDNPolicyMixin
 from lerobot_sdn.policies.xvla.configuration_xvla import XVLAConfig
 
@@ -16,7 +15,6 @@ class XVLAPolicy(SDNPolicyMixin, LeRobotXVLAPolicy):
 
     config_class = XVLAConfig
     name = "xvla"
-    candidate_sampler_class = XVLACandidateSampler
 
     def _get_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         if not self.sdn_enabled:
