@@ -13,9 +13,13 @@ from typing import ClassVar
 from pathlib import Path
 
 
-CONDITIONS = ("base", "sdn_full", "sdn_grounding", "sdn_smoothness", "best_of_n_random")
-"""Evaluation arms: the trained policy alone, SDN with each of its stage settings, and the random best-of-N
-baseline (N candidates, one drawn uniformly: SDN's cost and spread of chunks without its criterion)."""
+METHOD_CONDITIONS = ("best_of_n_random", "density", "masked_input")
+"""Arms that run another ``sdn.method`` than SDN's: the random best-of-N baseline (N candidates, one drawn
+uniformly: SDN's cost and spread of chunks without its criterion) and the controls of
+docs/closed_loop_protocol_grounding.md (the densest candidate; the policy's own sample from the negative)."""
+
+CONDITIONS = ("base", "sdn_full", "sdn_grounding", "sdn_smoothness", *METHOD_CONDITIONS)
+"""Evaluation arms: the trained policy alone, SDN with each of its stage settings, and the other methods."""
 
 
 def console_script(name: str) -> str:
@@ -300,8 +304,8 @@ def eval_command(spec: EvalSpec) -> list[str]:
         f"--output_dir={spec.output_dir}",
     ]
     argv += [f"--policy.{key}={value}" for key, value in spec.policy_flags.items()]
-    if spec.condition == "best_of_n_random":
-        argv += ["--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random"]
+    if spec.condition in METHOD_CONDITIONS:
+        argv += ["--policy.sdn.enable=true", f"--policy.sdn.method={spec.condition}"]
     elif spec.condition != "base":
         argv += ["--policy.sdn.enable=true", f"--policy.sdn.stages={spec.condition.removeprefix('sdn_')}"]
     if spec.condition != "base":

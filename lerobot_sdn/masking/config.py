@@ -7,11 +7,11 @@ from typing import Literal
 
 from lerobot_sdn.errors import SDNConfigError
 
-MaskSourceName = Literal["grounded_sam2", "simulator", "observation"]
+MaskSourceName = Literal["grounded_sam2", "simulator", "sham", "observation"]
 MaskType = Literal["box", "segmentation"]
 OnMissingObject = Literal["error", "smoothness_only"]
 
-SOURCES = ("grounded_sam2", "simulator", "observation")
+SOURCES = ("grounded_sam2", "simulator", "sham", "observation")
 MASK_TYPES = ("box", "segmentation")
 ON_MISSING_OBJECT = ("error", "smoothness_only")
 
@@ -27,8 +27,9 @@ class MaskingConfig:
     source: MaskSourceName = "grounded_sam2"
     """``grounded_sam2``: Grounding-DINO finds the task objects on an episode's first frame, SAM2 tracks them
     after; ``simulator``: the simulator's segmentation render (needs an env that publishes it, e.g.
-    ``--env.type=aloha_sdn``); ``observation``: the caller already puts final masks in the observation, no
-    masking step is inserted."""
+    ``--env.type=aloha_sdn``); ``sham``: the simulator's masks, each moved by the shortest translation that
+    takes it off every object and the robot (a control: it hides as much, but no object); ``observation``:
+    the caller already puts final masks in the observation, no masking step is inserted."""
 
     detector: str = "IDEA-Research/grounding-dino-base"
     """Grounding-DINO checkpoint: a hub id or a local folder (``grounded_sam2`` only)."""

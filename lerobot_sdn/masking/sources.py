@@ -22,6 +22,7 @@ from lerobot_sdn.masking.grounding import PhraseBoxes
 from lerobot_sdn.masking.keys import ROBOT_LABEL, camera_name, segmentation_key
 from lerobot_sdn.masking.objects import CameraObjects, LocatedObjects
 from lerobot_sdn.masking.phrases import parse_phrases
+from lerobot_sdn.masking.sham import ShamObjects
 from lerobot_sdn.masking.tracker import ObjectTracker, Sam2Tracker, Track
 
 
@@ -236,6 +237,9 @@ class SimulatorSource:
     0 = background, 1..254 = task objects, 255 = robot. A task object that no camera sees is hidden already,
     so nothing is ever missing."""
 
+    name = "simulator"
+    """The value of ``sdn.masking.source``."""
+
     def __init__(self) -> None:
         self.counters = SourceCounters()
 
@@ -253,7 +257,7 @@ class SimulatorSource:
             label_key = segmentation_key(camera)
             if label_key not in observation:
                 raise KeyError(
-                    f"sdn.masking.source='simulator' needs {label_key!r}, the segmentation render of camera "
+                    f"sdn.masking.source={self.name!r} needs {label_key!r}, the segmentation render of camera "
                     f"{camera!r}, in the observation; use an env that publishes it, e.g. --env.type=aloha_sdn"
                 )
             labels = observation[label_key]
@@ -282,12 +286,25 @@ class SimulatorSource:
         return LocatedObjects(cameras=cameras, missing=[[] for _ in range(batch)])
 
 
+class ShamSource(SimulatorSource):
+    """The simulator's objects with sham final masks: each real mask moved off every object and the robot
+    (:mod:`lerobot_sdn.masking.sham`), a control for what SDN's grounding stage reads."""
+
+    name = "sham"
+
+    def locate(self, images: dict[str, Tensor], tasks: list[str] | None, observation: dict) -> LocatedObjects:
+        located = super().locate(images, tasks, observation)
+        return ShamObjects(cameras=located.cameras, missing=located.missing)
+
+
 def make_source(config: MaskingConfig, device: str) -> MaskSource:
     """The source ``config.source`` names."""
     if config.source == "grounded_sam2":
         return GroundedSam2Source(config, device)
     if config.source == "simulator":
         return SimulatorSource()
+    if config.source == "sham":
+        return ShamSource()
     raise ValueError(
         f"sdn.masking.source: {config.source!r} has no masking step (the caller provides the masks)"
     )
