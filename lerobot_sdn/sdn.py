@@ -23,50 +23,9 @@ from lerobot_sdn.finite import check_candidates, check_observation
 from lerobot_sdn.masking.missing import missing_objects
 from lerobot_sdn.methods import Choice, Method, Observations
 from lerobot_sdn.selection import SelectionResult, pick_settled
+from lerobot_sdn.step import SDNStep
 
 logger = logging.getLogger("lerobot_sdn")
-
-
-@dataclass
-class SDNStep:
-    """Everything one replanning step produced, kept on the policy for logging and metrics.
-
-    Attributes:
-        chunk: ``(B, L, D)`` the selected chunk per environment.
-        positives: ``(B, N, L, D)`` candidates from the real observation.
-        negatives: ``(B, N, L, D)`` candidates from the negative observation, or ``None`` without stage 1.
-        selection: scores and the chosen index.
-        noise: ``(B, N, L, noise_dim)`` the initial noises, shared by both sets.
-        seconds: wall time of the step (sampling and selection).
-        method: the ``sdn.method`` that ran (``sdn`` or a baseline, see :mod:`lerobot_sdn.methods`).
-        adaptive_limit: with adaptive N, ``num_samples``, the most candidates the step could have sampled (the
-            candidates it did sample are ``positives.shape[1]``, their noises ``noise``); ``None`` without.
-    """
-
-    chunk: Tensor
-    positives: Tensor
-    negatives: Tensor | None
-    selection: SelectionResult
-    noise: Tensor
-    seconds: float
-    method: str = "sdn"
-    adaptive_limit: int | None = None
-
-    @property
-    def num_candidates(self) -> int:
-        """Candidates sampled per environment and observation."""
-        return self.positives.shape[1]
-
-    def summary(self) -> str:
-        """One log line: chosen candidates with their scores."""
-        rows = torch.arange(self.chunk.shape[0])
-        idx = self.selection.index.cpu()
-        grounding = self.selection.grounding.cpu()[rows, idx]
-        smoothness = self.selection.smoothness.cpu()[rows, idx]
-        adaptive = "" if self.adaptive_limit is None else f" (adaptive, at most {self.adaptive_limit})"
-        return (f"{self.method.upper()} picked {idx.tolist()} of {self.num_candidates}{adaptive} | grounding R="
-                f"{[round(v, 4) for v in grounding.tolist()]} | smoothness S={[round(v, 4) for v in smoothness.tolist()]}"
-                f" | {self.seconds * 1000:.0f} ms")
 
 
 def _batch_size(batch: dict[str, Any]) -> int:

@@ -155,7 +155,7 @@ def test_policy_records_every_replanning_step_with_its_diagnostics(pi0_with_reco
         spread = step.positives.std(dim=1, correction=0).mean(dim=(1, 2))
         assert record.diagnostics.candidate_spread == pytest.approx(spread.tolist())
     fan = recorder.fan
-    assert fan.step == 0 and fan.index == int(steps[0].selection.index[0])
+    assert fan.step == 0 and fan.record.chosen == int(steps[0].selection.index[0])
     assert np.allclose(fan.positives, steps[0].positives[0].numpy()) and np.allclose(
         fan.chunk, steps[0].chunk[0]
     )

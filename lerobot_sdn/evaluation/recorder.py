@@ -9,16 +9,12 @@ the "candidate fan" for plots. Everything here is in the policy's output space (
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from torch import Tensor
-
 from lerobot_sdn.methods import METHODS
 from lerobot_sdn.metrics import candidate_spread, grounding_margin
-from lerobot_sdn.sdn import SDNStep
+from lerobot_sdn.step import SDNStep, StepRecord, defined
 
 
 @dataclass
@@ -62,27 +58,22 @@ class CandidateFan:
     """All candidates of one replanning step for one environment, in the policy's output space.
 
     Attributes:
-        method: the ``sdn.method`` that ran.
         step: the environment step the chunk was computed at.
-        positives: ``N x L x D`` candidates from the real observation.
+        record: the step's record for that environment (method, pick, scores).
+        positives: ``N x L x D`` the candidates the chunk was chosen from.
         negatives: ``N x L x D`` candidates from the negative observation, or ``None``.
         chunk: ``L x D`` the chunk that ran.
-        index: the chosen candidate (for ``pcd``: the one that supplied most elements).
     """
 
-    method: str
     step: int
+    record: StepRecord
     positives: list
     negatives: list | None
     chunk: list
-    index: int
 
     def to_json(self) -> dict[str, Any]:
-        return {"space": "policy output (normalised actions)", **dataclasses.asdict(self)}
-
-
-def _defined(values: Tensor) -> list[float | None]:
-    return [None if math.isnan(v) else v for v in values.tolist()]  # NaN means undefined
+        return {"space": "policy output (normalised actions)", "step": self.step, **self.record.to_json(),
+                "positives": self.positives, "negatives": self.negatives, "chunk": self.chunk}
 
 
 def step_diagnostics(step: SDNStep, policy_config: Any) -> StepDiagnostics:
@@ -90,10 +81,10 @@ def step_diagnostics(step: SDNStep, policy_config: Any) -> StepDiagnostics:
     sdn = policy_config.sdn
     b, n = step.positives.shape[:2]
     none = [None] * b
-    spread = _defined(candidate_spread(step.positives)) if n > 1 else none
+    spread = defined(candidate_spread(step.positives)) if n > 1 else none
     if not sdn.uses_grounding:
         return StepDiagnostics(none, none, spread)
-    margin = _defined(grounding_margin(step.selection.grounding, step.selection.index))
+    margin = defined(grounding_margin(step.selection.grounding, step.selection.index))
     if not sdn.uses_smoothness:
         return StepDiagnostics(margin, none, spread)
     without_stage1 = METHODS["sdn"].smoothest(step.positives, sdn, policy_config.sdn_horizons()).selection.index
@@ -132,14 +123,8 @@ class ReplanRecorder:
 
 def _fan_of(step: SDNStep, call: int) -> CandidateFan:
     negatives = None if step.negatives is None else step.negatives[0].tolist()
-    return CandidateFan(
-        method=step.method,
-        step=call,
-        positives=step.positives[0].tolist(),
-        negatives=negatives,
-        chunk=step.chunk[0].tolist(),
-        index=int(step.selection.index[0]),
-    )
+    return CandidateFan(step=call, record=step.record(0), positives=step.positives[0].tolist(), negatives=negatives,
+                        chunk=step.chunk[0].tolist())
 
 
 def candidate_lines(replans: list[ReplanRecord], first_episode: int, task: tuple[str, int]) -> list[dict]:
@@ -156,10 +141,7 @@ def candidate_lines(replans: list[ReplanRecord], first_episode: int, task: tuple
                 "task_id": task[1],
                 "episode_ix": first_episode + env,
                 "step": replan.step,
-                "method": step.method,
-                "chosen": int(step.selection.index[env]),
-                "grounding": _defined(step.selection.grounding[env].float().cpu()),
-                "smoothness": _defined(step.selection.smoothness[env].float().cpu()),
+                **step.record(env).to_json(),
                 "positives": step.positives[env].float().cpu().numpy().round(5).tolist(),
             })
     return lines

@@ -26,7 +26,8 @@ from lerobot_sdn.config import SDNConfig
 from lerobot_sdn.masking.episodes import notify_episode_start
 from lerobot_sdn.masking.pipeline import with_masking_step
 from lerobot_sdn.persistence import save_sdn_config
-from lerobot_sdn.sdn import SDNStep, SelectedDiffusionNoise
+from lerobot_sdn.sdn import SelectedDiffusionNoise
+from lerobot_sdn.step import SDNStep
 
 
 @dataclass

@@ -8,20 +8,19 @@ candidates SDN chose and why. Steps are tied to the dataset by episode and frame
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
-from lerobot_sdn.sdn import SDNStep
+from lerobot_sdn.step import SDNStep, StepRecord
 
 STEPS_FILE = Path("sdn") / "steps.jsonl"
 """Where the steps go, relative to the dataset root."""
 
 
-@dataclass
-class SDNStepRecord:
-    """One SDN replanning step of a recorded episode."""
+@dataclass(kw_only=True)
+class SDNStepRecord(StepRecord):
+    """One SDN replanning step of a recorded episode: the step's record, where it happened in the dataset, and
+    the chunk that ran."""
 
     episode_index: int
     """The dataset episode that was being recorded when the step finished."""
@@ -38,32 +37,9 @@ class SDNStepRecord:
     wall_time: float
     """``time.time()`` when the step finished."""
 
-    seconds: float
-    """Duration of the step (sampling both candidate sets and selecting)."""
-
-    method: str
-    """The ``sdn.method`` that chose (``sdn``, or one of the baselines)."""
-
-    chosen: int
-    """Index of the executed candidate among the N."""
-
-    shortlist: list[int]
-    """Candidates that stage 1 (grounding) passed to stage 2, best first (all N when stage 1 is off)."""
-
-    grounding: list[float | None]
-    """Grounding score of each of the N candidates (``None`` when stage 1 is off)."""
-
-    smoothness: list[float | None]
-    """Smoothness score of each candidate that stage 2 compared (``None`` for the others, and when stage 2 is
-    off)."""
-
     chunk: list[list[float]]
     """The chosen chunk ``(chunk_size, action_dim)`` as the policy produced it, before its postprocessor
     (so in the policy's normalised action space)."""
-
-
-def _floats(values: Any) -> list[float | None]:
-    return [None if math.isnan(v) else v for v in values.tolist()]
 
 
 def step_record(step: SDNStep, *, episode_index: int, attempt: int, frame_index: int,
@@ -71,25 +47,13 @@ def step_record(step: SDNStep, *, episode_index: int, attempt: int, frame_index:
     """The record of a one-robot ``step`` (batch of one) at a position of the dataset."""
     if step.chunk.shape[0] != 1:
         raise ValueError(f"a recorded step drives one robot: expected a batch of 1, got {step.chunk.shape[0]}")
-    selection = step.selection
-    return SDNStepRecord(
-        episode_index=episode_index,
-        attempt=attempt,
-        frame_index=frame_index,
-        wall_time=wall_time,
-        seconds=step.seconds,
-        method=step.method,
-        chosen=int(selection.index[0]),
-        shortlist=selection.shortlist[0].tolist(),
-        grounding=_floats(selection.grounding[0].float().cpu()),
-        smoothness=_floats(selection.smoothness[0].float().cpu()),
-        chunk=step.chunk[0].float().cpu().tolist(),
-    )
+    return SDNStepRecord(**asdict(step.record(0)), episode_index=episode_index, attempt=attempt,
+                         frame_index=frame_index, wall_time=wall_time, chunk=step.chunk[0].float().cpu().tolist())
 
 
 def record_line(record: SDNStepRecord) -> str:
     """One line of the steps file."""
-    return json.dumps(asdict(record), allow_nan=False) + "\n"
+    return json.dumps(record.to_json(), allow_nan=False) + "\n"
 
 
 def load_sdn_steps(dataset_root: str | Path) -> list[SDNStepRecord]:

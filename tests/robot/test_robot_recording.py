@@ -12,7 +12,7 @@ from lerobot_sdn.config import SDNConfig
 from lerobot_sdn.recording import STEPS_FILE, DatasetStepRecorder, load_sdn_steps, step_record
 from lerobot_sdn.recording.rollout import check_recordable
 from lerobot_sdn.recording.steps import record_line
-from lerobot_sdn.sdn import SDNStep
+from lerobot_sdn.step import SDNStep
 from lerobot_sdn.selection import SelectionResult
 
 NAN = float("nan")
