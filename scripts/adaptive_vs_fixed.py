@@ -24,7 +24,7 @@ import time
 import torch
 from benchmark_sdn import mid_sized_pi0, pi0_observation
 
-from lerobot_sdn.masking.simulator import AlohaLabelRenderer
+from lerobot_sdn.masking.simulator.labels import AlohaLabelRenderer
 
 IMAGE = "observation.images.top"
 TASK = "transfer_cube"
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     torch.manual_seed(0)  # the benchmark's instruction tokens come from torch's global generator
 
-    from lerobot_sdn.selection import select
+    from lerobot_sdn.core.selection import select
 
     observations = recorded_observations(args.seeds, args.every, 224)
     policy = mid_sized_pi0(args.width, args.depth)

@@ -50,8 +50,9 @@ def mid_sized_pi0(width: int, depth: int, device: str = "cpu", **settings):
     hooks.TINY_SIGLIP.update(hidden_size=width // 2, intermediate_size=2 * width, num_hidden_layers=depth,
                              num_attention_heads=4, patch_size=16)
     hooks.install()
-    import lerobot_sdn  # noqa: F401
     from lerobot.configs.types import FeatureType, PolicyFeature
+
+    import lerobot_sdn  # noqa: F401
     from lerobot_sdn.policies.pi0.configuration_pi0 import PI0Config
     from lerobot_sdn.policies.pi0.modeling_pi0 import PI0Policy
 
@@ -78,8 +79,9 @@ def pi0_observation(tokens: int = 48):
 def mid_sized_diffusion(width: int, depth: int, device: str = "cpu", **settings):
     """A random Diffusion Policy whose UNet has ``depth`` resolutions, ``width`` wide at the first; ``settings``
     are further ``DiffusionConfig`` fields."""
-    import lerobot_sdn  # noqa: F401
     from lerobot.configs.types import FeatureType, PolicyFeature
+
+    import lerobot_sdn  # noqa: F401
     from lerobot_sdn.policies.diffusion.configuration_diffusion import DiffusionConfig
     from lerobot_sdn.policies.diffusion.modeling_diffusion import DiffusionPolicy
 
@@ -171,8 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot.policies.common.flow_matching import euler_integrate
 
     from lerobot_sdn.adapters.base import SelfIntegratingSampler, sample_candidates
-    from lerobot_sdn.corruption import negative_observation, stack_observations
-    from lerobot_sdn.selection import select
+    from lerobot_sdn.core.corruption import negative_observation, stack_observations
+    from lerobot_sdn.core.selection import select
 
     build, observation = FAMILIES[args.policy]
     defaults = {"pi0": (256, 4), "diffusion": (128, 3)}[args.policy]

@@ -14,7 +14,7 @@ expert_noise``), so smoothness alone prefers it: only grounding can avoid it.
     negative   = (0, t * separation / 2)        + failure_noise * walk(eps)
     walk(eps)  = cumsum_t(eps) / sqrt(L),  t in [0, 1] over L steps, eps ~ N(0, I)
 
-For every N, ``trials`` independent replanning steps run :func:`lerobot_sdn.selection.select` (paper score,
+For every N, ``trials`` independent replanning steps run :func:`lerobot_sdn.core.selection.select` (paper score,
 stage 1 then 2, ``knn_k = min(6, max(1, N // 2))``, ``top_m = max(1, N // 4)``: the defaults 6 and 3 at
 N = 12). The table reports how often the chosen candidate is a failure for SDN, for the plain sampler (one
 noise), for stage 2 alone, and ``p_fail^N``, the chance that all N candidates are failures (no selection can
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from lerobot_sdn.selection import select
+from lerobot_sdn.core.selection import select
 
 
 @dataclass

@@ -18,7 +18,7 @@ import lerobot_tiny_hooks  # noqa: E402  (scripts/offline_tiny; a no-op for ever
 lerobot_tiny_hooks.install()
 
 # The plugin loads before any test module binds lerobot's factory functions by name, as it does in lerobot's
-# CLIs (whose own by-name bindings the plugin rebinds, see lerobot_sdn.integration).
+# CLIs (whose own by-name bindings the plugin rebinds, see lerobot_sdn.plumbing.integration).
 import lerobot_sdn  # noqa: E402, F401
 
 

@@ -14,7 +14,8 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.policies.rtc.configuration_rtc import RTCConfig
 
 import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
-from lerobot_sdn.corruption import mask_key, negative_observation
+from lerobot_sdn.core.corruption import negative_observation
+from lerobot_sdn.masking.keys import mask_key
 
 IMAGE = "observation.images.top"
 VANILLA = {"pi0": "PI0Policy", "pi05": "PI05Policy", "smolvla": "SmolVLAPolicy", "xvla": "XVLAPolicy"}
@@ -184,8 +185,8 @@ def test_rtc_guidance_composes_with_sdn(tiny_checkpoints):
 
 
 def test_environments_without_object_masks_run_stage_two_alone(tiny_checkpoints):
+    from lerobot_sdn.core.selection import select
     from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
-    from lerobot_sdn.selection import select
 
     folder = tiny_checkpoints["pi0"]
     policy, cfg = load(folder, "--sdn.enable=true", "--sdn.num_samples=6", "--sdn.knn_k=2", "--sdn.top_m=2")

@@ -177,7 +177,7 @@ def test_only_the_seeds_both_arms_ran_are_paired():
 
 
 def test_detectability_and_cost_tables():
-    from lerobot_sdn.metrics import minimum_detectable_difference
+    from lerobot_sdn.reporting.statistics import minimum_detectable_difference
     from lerobot_sdn.reporting.tables import cost_table, detectability_lines
 
     n = 40

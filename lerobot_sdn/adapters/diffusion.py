@@ -30,7 +30,7 @@ from lerobot.utils.constants import OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix, refuse_rtc
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 
 
 def step_noise_seed(initial_noise: Tensor) -> int:
@@ -78,7 +78,7 @@ class DiffusionCandidateSampler:
 
     lerobot_compiled_denoiser = "DiffusionModel.unet"
     """With ``compile_model=true`` lerobot compiles the UNet when it builds the model, and :meth:`velocity`
-    calls that module: SDN compiles nothing more (:mod:`lerobot_sdn.compile`)."""
+    calls that module: SDN compiles nothing more (:mod:`lerobot_sdn.plumbing.compile`)."""
 
     def __init__(self, policy: Any) -> None:
         self.policy = policy

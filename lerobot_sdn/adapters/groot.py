@@ -28,7 +28,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_LANGUAGE_ATTENTION_M
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 from lerobot_sdn.masking.keys import MASKS_PREFIX
 
 SDN_GROOT_INPUTS = "sdn_groot_inputs"

@@ -14,7 +14,7 @@ from lerobot.utils.constants import ACTION, OBS_LANGUAGE_ATTENTION_MASK, OBS_LAN
 from torch import Tensor, nn
 
 from lerobot_sdn.adapters.base import LeRobotFlowMatchingSampler, Prefix
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 
 
 def _prefill(model: Any, prefix_embs: Tensor, pad_masks: Tensor, att_masks: Tensor) -> Any:

@@ -10,7 +10,7 @@ from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TO
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import LeRobotFlowMatchingSampler, Prefix
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 
 
 class SmolVLACandidateSampler(LeRobotFlowMatchingSampler):

@@ -25,7 +25,7 @@ from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TO
 from torch import Tensor
 
 from lerobot_sdn.adapters.base import Prefix, refuse_rtc
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 
 
 def hidden_tokens_as_padding(batch: dict[str, Any], pad_token_id: int) -> dict[str, Any]:

@@ -9,7 +9,7 @@ ImageNet-normalises the cameras (X-VLA's own policy preprocessor does it again, 
 
 The wrapper keeps lerobot's choice on LIBERO envs and gives X-VLA the env's own processors elsewhere, as every
 other policy gets. The policy and its processors are untouched, SDN on or off. It is a row of
-:data:`lerobot_sdn.integration.PATCHES`.
+:data:`lerobot_sdn.plumbing.integration.PATCHES`.
 """
 
 from __future__ import annotations

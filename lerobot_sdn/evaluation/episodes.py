@@ -2,7 +2,7 @@
 
 Pure functions of what lerobot's ``rollout`` returns (``action`` ``(B, T, D)`` as sent to ``env.step``,
 cumulative ``done`` ``(B, T)``) and of the
-policy's :class:`~lerobot_sdn.evaluation.recorder.ReplanRecord` list.
+policy's :class:`~lerobot_sdn.evaluation.replans.ReplanRecord` list.
 """
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ from typing import Any
 
 from torch import Tensor
 
-from lerobot_sdn.evaluation.recorder import ReplanRecord
-from lerobot_sdn.metrics import (
+from lerobot_sdn.evaluation.replans import ReplanRecord
+from lerobot_sdn.evaluation.trajectory import (
     action_total_variation,
     latency_summary,
     mean_of,
     per_second,
     trajectory_jerk_rms,
-    wilson_interval,
 )
+from lerobot_sdn.reporting.statistics import wilson_interval
 
 
 @dataclass
@@ -31,7 +31,7 @@ class EpisodeMetrics:
 
     Attributes:
         n_steps: executed steps, up to and including the one that ended the episode.
-        jerk_rms, atv: of the executed actions per control step (:mod:`lerobot_sdn.metrics`).
+        jerk_rms, atv: of the executed actions per control step (:mod:`lerobot_sdn.evaluation.trajectory`).
         jerk_rms_per_s3, atv_per_s: the same per second (``None`` when the env declares no fps).
         n_replans: chunks computed during the episode.
         latency_ms: mean ``select_action`` time of those replanning steps.

@@ -2,7 +2,7 @@
 
 lerobot-eval only calls ``policy.select_action`` and writes ``eval_info.json`` itself, from what
 ``eval_policy_all`` returns. Two names of ``lerobot.scripts.lerobot_eval`` are wrapped (see
-:mod:`lerobot_sdn.integration`; looked up at call time, so the wrappers take effect when the plugin is
+:mod:`lerobot_sdn.plumbing.integration`; looked up at call time, so the wrappers take effect when the plugin is
 imported before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot's own keys are left as they
 are:
 
@@ -40,7 +40,7 @@ from lerobot_sdn.evaluation.episodes import (
     episodes_from_rollout,
     format_summary,
 )
-from lerobot_sdn.evaluation.recorder import ReplanRecorder, candidate_lines
+from lerobot_sdn.evaluation.replans import ReplanRecorder, candidate_lines
 
 logger = logging.getLogger("lerobot_sdn")
 
@@ -49,7 +49,7 @@ FAN_FILE = "sdn_candidate_fan.json"
 
 CANDIDATES_FILE = "sdn_candidates.jsonl"
 """Sidecar of ``eval_info.json`` with every step's candidates, with ``--policy.sdn.record_candidates=true``
-(see :func:`~lerobot_sdn.evaluation.recorder.candidate_lines`)."""
+(see :func:`~lerobot_sdn.evaluation.replans.candidate_lines`)."""
 
 
 def run_description(policy: Any) -> dict[str, Any]:

@@ -9,9 +9,8 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass, field, replace
-from typing import ClassVar
 from pathlib import Path
-
+from typing import ClassVar
 
 METHOD_CONDITIONS = ("best_of_n_random", "density", "masked_input")
 """Arms that run another ``sdn.method`` than SDN's: the random best-of-N baseline (N candidates, one drawn

@@ -5,11 +5,11 @@ Importing this package registers the ``sdn_object_masking`` processor step and t
 """
 
 from lerobot_sdn.masking.config import MaskingConfig
-from lerobot_sdn.masking.episodes import notify_episode_start
+from lerobot_sdn.masking.detection.phrases import parse_phrases
+from lerobot_sdn.masking.episode_starts import notify_episode_start
 from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, MASKS_PREFIX, mask_key
-from lerobot_sdn.masking.phrases import parse_phrases
 from lerobot_sdn.masking.pipeline import MaskingPipeline, insert_masking_step, with_masking_step
-from lerobot_sdn.masking.simulator import AlohaFastSdnEnv, AlohaSdnEnv
+from lerobot_sdn.masking.simulator.labels import AlohaFastSdnEnv, AlohaSdnEnv
 from lerobot_sdn.masking.step import STEP_NAME, MaskingDiagnostics, ObjectMaskingStep
 from lerobot_sdn.masking.visualize import save_masked_views
 

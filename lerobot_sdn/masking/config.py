@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from lerobot_sdn.errors import SDNConfigError
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 MaskSourceName = Literal["grounded_sam2", "simulator", "sham", "observation"]
 MaskType = Literal["box", "segmentation"]

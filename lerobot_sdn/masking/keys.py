@@ -30,9 +30,13 @@ def camera_name(image_key: str) -> str:
     return image_key[len(IMAGE_PREFIX) :]
 
 
-def mask_key(camera: str) -> str:
-    """Key of the final mask of ``camera``."""
-    return f"{MASKS_PREFIX}.{camera}"
+def mask_key(image_key: str) -> str:
+    """The final object mask's key that pairs with camera ``image_key`` (``observation.images.<camera>``).
+
+    A mask is ``(B, 1, H, W)`` (or ``(B, H, W)``) at the camera's resolution; non-zero pixels are zero-filled.
+    Masks arrive final, already padded and with robot pixels removed, as the masking step writes them.
+    """
+    return f"{MASKS_PREFIX}.{camera_name(image_key)}"
 
 
 def segmentation_key(camera: str) -> str:

@@ -15,7 +15,7 @@ import torch
 from torch import Tensor
 
 from lerobot_sdn.masking.config import MaskingConfig
-from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, camera_name, mask_key
+from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, mask_key
 
 
 def missing_objects(
@@ -25,7 +25,7 @@ def missing_objects(
 
     Raises ``RuntimeError`` when some have none and ``masking.on_missing_object='error'``.
     """
-    masks = [batch[key] for key in (mask_key(camera_name(k)) for k in image_keys) if key in batch]
+    masks = [batch[key] for key in (mask_key(k) for k in image_keys) if key in batch]
     flagged = batch.get(MASKS_MISSING_KEY)
     missing = None if flagged is None else flagged.bool().cpu()
     if masks:

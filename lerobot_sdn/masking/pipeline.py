@@ -1,7 +1,7 @@
 """Putting the masking step into a policy preprocessor at run time, never into a saved checkpoint.
 
 A saved ``policy_preprocessor.json`` that named ``sdn_object_masking`` could not be loaded by lerobot without
-this plugin, so the step lives only in memory (see :mod:`lerobot_sdn.runtime_steps`): ``insert_masking_step``
+this plugin, so the step lives only in memory (see :mod:`lerobot_sdn.plumbing.runtime_steps`): ``insert_masking_step``
 returns a ``MaskingPipeline``, whose ``save_pretrained`` / ``push_to_hub`` write the pipeline as it was before
 the insertion. ``with_masking_step`` is what an SDN policy config asks for when a CLI builds its preprocessor;
 ``lerobot-train`` builds its own before the plugin loads, and masks are an inference input only.
@@ -13,10 +13,10 @@ from typing import Any
 
 from lerobot.processor import AddBatchDimensionProcessorStep, DataProcessorPipeline
 
-from lerobot_sdn.corruption import hides_objects
-from lerobot_sdn.masking.episodes import register_for_episodes
+from lerobot_sdn.core.corruption import hides_objects
+from lerobot_sdn.masking.episode_starts import register_for_episodes
 from lerobot_sdn.masking.step import ObjectMaskingStep
-from lerobot_sdn.runtime_steps import RuntimeStepsPipeline, insert_runtime_step
+from lerobot_sdn.plumbing.runtime_steps import RuntimeStepsPipeline, insert_runtime_step
 
 
 class MaskingPipeline(RuntimeStepsPipeline):

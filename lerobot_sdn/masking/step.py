@@ -11,7 +11,7 @@ The step mirrors this: it computes fresh masks on the calls ``0, R, 2R, ...`` of
 chunk, not once per env step. A policy that reads the ``H`` last frames (``history``, Diffusion Policy's
 ``n_obs_steps``) gets fresh masks on the ``H - 1`` calls before each replanning call too, so every frame it
 reads has its own mask. An episode starts at ``reset()``, which lerobot-rollout calls through the
-pipeline and the SDN policy's ``reset()`` calls through ``lerobot_sdn.masking.episodes``.
+pipeline and the SDN policy's ``reset()`` calls through ``lerobot_sdn.masking.episode_starts``.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from lerobot.processor import ProcessorStep, ProcessorStepRegistry, TransitionKe
 from torch import Tensor
 
 from lerobot_sdn.masking.config import MaskingConfig
+from lerobot_sdn.masking.detection.source import GroundedSam2Source
 from lerobot_sdn.masking.keys import (
     IMAGE_PREFIX,
     MASKS_MISSING_KEY,
@@ -34,13 +35,27 @@ from lerobot_sdn.masking.keys import (
     camera_name,
     mask_key,
 )
-from lerobot_sdn.masking.sources import MaskSource, make_source
+from lerobot_sdn.masking.simulator.source import ShamSource, SimulatorSource
+from lerobot_sdn.masking.sources import MaskSource
 from lerobot_sdn.masking.visualize import MaskRecorder
-from lerobot_sdn.runtime_steps import RuntimeStep
+from lerobot_sdn.plumbing.runtime_steps import RuntimeStep
 
 logger = logging.getLogger(__name__)
 
 STEP_NAME = "sdn_object_masking"
+
+
+def make_source(config: MaskingConfig, device: str) -> MaskSource:
+    """The source ``config.source`` names."""
+    if config.source == "grounded_sam2":
+        return GroundedSam2Source(config, device)
+    if config.source == "simulator":
+        return SimulatorSource()
+    if config.source == "sham":
+        return ShamSource()
+    raise ValueError(
+        f"sdn.masking.source: {config.source!r} has no masking step (the caller provides the masks)"
+    )
 
 
 @dataclass
@@ -171,7 +186,7 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
             key: value for key, value in observation.items() if not key.startswith(f"{SEGMENTATION_PREFIX}.")
         }
         for key in images:
-            new_observation[mask_key(camera_name(key))] = masks[camera_name(key)]
+            new_observation[mask_key(key)] = masks[camera_name(key)]
         new_observation[MASKS_MISSING_KEY] = missing
         new_transition = dict(transition)
         new_transition[TransitionKey.OBSERVATION] = new_observation

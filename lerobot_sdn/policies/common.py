@@ -20,14 +20,14 @@ from draccus.parsers.encoding import encode_dataclass
 from lerobot.utils.constants import ACTION
 from torch import Tensor
 
-from lerobot_sdn import integration
-from lerobot_sdn.capabilities import Capabilities
-from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.masking.episodes import notify_episode_start
+from lerobot_sdn.core.capabilities import Capabilities
+from lerobot_sdn.core.config import SDNConfig
+from lerobot_sdn.core.runner import SelectedDiffusionNoise
+from lerobot_sdn.core.step import SDNStep
+from lerobot_sdn.masking.episode_starts import notify_episode_start
 from lerobot_sdn.masking.pipeline import with_masking_step
-from lerobot_sdn.persistence import save_sdn_config
-from lerobot_sdn.sdn import SelectedDiffusionNoise
-from lerobot_sdn.step import SDNStep
+from lerobot_sdn.plumbing import integration
+from lerobot_sdn.plumbing.persistence import save_sdn_config
 
 
 @dataclass
@@ -71,7 +71,7 @@ class SDNConfigFields:
 
     def add_runtime_steps(self, preprocessor: Any) -> Any:
         """``preprocessor`` with the run-time steps these SDN settings need (see
-        :mod:`lerobot_sdn.runtime_steps`): the object-masking step; a policy type may add its own."""
+        :mod:`lerobot_sdn.plumbing.runtime_steps`): the object-masking step; a policy type may add its own."""
         return with_masking_step(preprocessor, self)
 
     def _save_pretrained(self, save_directory: Path) -> None:
@@ -97,7 +97,7 @@ def take_over_registry_slot(config_cls: type, policy_type: str) -> None:
     """Register ``config_cls`` under lerobot's own ``policy_type`` and keep ``sdn`` out of its JSON encoding.
 
     ``register_subclass`` refuses a taken name, so the registry entry is replaced (see
-    :data:`lerobot_sdn.integration.REGISTRY_SLOTS`). The encoder drops ``sdn`` wherever lerobot serialises the
+    :data:`lerobot_sdn.plumbing.integration.REGISTRY_SLOTS`). The encoder drops ``sdn`` wherever lerobot serialises the
     config (``config.json``, ``train_config.json``), which keeps both loadable by vanilla lerobot.
     """
     integration.take_registry_slot(config_cls, policy_type)

@@ -9,8 +9,8 @@ from typing import Any
 
 from lerobot.datasets import LeRobotDataset
 
+from lerobot_sdn.core.step import SDNStep
 from lerobot_sdn.recording.steps import STEPS_FILE, record_line, step_record
-from lerobot_sdn.step import SDNStep
 
 
 class DatasetStepRecorder:

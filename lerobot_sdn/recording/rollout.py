@@ -23,7 +23,7 @@ from lerobot.utils.process import ProcessSignalHandler
 from lerobot.utils.utils import init_logging
 from lerobot.utils.visualization_utils import init_visualization, shutdown_visualization
 
-from lerobot_sdn.errors import reports_config_errors
+from lerobot_sdn.plumbing.errors import reports_config_errors
 from lerobot_sdn.recording.recorder import record_sdn_steps
 
 logger = logging.getLogger("lerobot_sdn")

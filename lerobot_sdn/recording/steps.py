@@ -11,7 +11,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from lerobot_sdn.step import SDNStep, StepRecord
+from lerobot_sdn.core.step import SDNStep, StepRecord
 
 STEPS_FILE = Path("sdn") / "steps.jsonl"
 """Where the steps go, relative to the dataset root."""

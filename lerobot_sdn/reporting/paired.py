@@ -6,8 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from lerobot_sdn.metrics import mcnemar_exact, minimum_detectable_difference, paired_difference
 from lerobot_sdn.reporting.runs import Run
+from lerobot_sdn.reporting.statistics import mcnemar_exact, minimum_detectable_difference, paired_difference
 
 
 def by_episode(run: Run) -> dict[int, dict[str, Any]]:

@@ -28,8 +28,8 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.transport import services_pb2, services_pb2_grpc  # type: ignore[attr-defined]
 from lerobot.utils.import_utils import register_third_party_plugins
 
-from lerobot_sdn.errors import SDNConfigError, reports_config_errors
-from lerobot_sdn.persistence import SDN_FLAG_PREFIX, load_sdn_config
+from lerobot_sdn.plumbing.errors import SDNConfigError, reports_config_errors
+from lerobot_sdn.plumbing.persistence import SDN_FLAG_PREFIX, load_sdn_config
 from lerobot_sdn.policies.common import SDNConfigFields
 
 logger = logging.getLogger("lerobot_sdn")

@@ -14,8 +14,8 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
 from lerobot_sdn.adapters.base import sample_candidates
 from lerobot_sdn.adapters.diffusion import step_noise_seed
-from lerobot_sdn.corruption import mask_key, negative_observation, stack_observations
-from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
+from lerobot_sdn.core.corruption import negative_observation, stack_observations
+from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, mask_key
 
 IMAGE = "observation.images.top"
 STATE = "observation.state"

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from gym_aloha.tasks.sim import BOX_POSE
 
 from lerobot_sdn.envs.aloha_fast import FastAlohaEnv, make_joint_env
@@ -14,8 +13,8 @@ from lerobot_sdn.envs.scripted_expert import (
     decoy_target,
     expert_succeeds,
     joint_trajectory,
-    plan,
     object_poses,
+    plan,
     pose_at,
     replay_rewards,
     rotated,

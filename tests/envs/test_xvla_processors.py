@@ -7,7 +7,7 @@ from lerobot.policies.pi0.configuration_pi0 import PI0Config
 from lerobot.policies.xvla.configuration_xvla import XVLAConfig
 
 import lerobot_sdn  # noqa: F401  (installs the wrapper, as lerobot's CLIs do)
-from lerobot_sdn import integration
+from lerobot_sdn.plumbing import integration
 
 
 def step_names(pipelines):

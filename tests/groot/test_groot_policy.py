@@ -19,7 +19,7 @@ from lerobot.processor.converters import batch_to_transition, transition_to_batc
 
 import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
 from lerobot_sdn.adapters.groot import SDN_GROOT_INPUTS
-from lerobot_sdn.corruption import mask_key
+from lerobot_sdn.masking.keys import mask_key
 from lerobot_sdn.policies.groot.processor_groot import KeepCamerasStep
 
 IMAGE = "observation.images.top"

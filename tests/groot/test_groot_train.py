@@ -23,7 +23,7 @@ from lerobot.policies.groot.configuration_groot import GrootConfig as LeRobotGro
 from torch.utils.data import default_collate
 
 import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
-from lerobot_sdn.persistence import SDN_CONFIG_NAME
+from lerobot_sdn.plumbing.persistence import SDN_CONFIG_NAME
 
 REPO = Path(__file__).resolve().parents[2]
 RECIPE = REPO / "configs" / "groot_aloha.json"

@@ -7,10 +7,10 @@ from dataclasses import dataclass, field, fields
 
 import torch
 
-from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.core.config import SDNConfig
 from lerobot_sdn.masking.config import MaskingConfig
+from lerobot_sdn.masking.detection.grounding import PhraseBoxes
 from lerobot_sdn.masking.geometry import boxes_to_mask
-from lerobot_sdn.masking.grounding import PhraseBoxes
 
 
 @dataclass

@@ -16,9 +16,9 @@ from lerobot.envs.factory import make_env, make_env_pre_post_processors
 from lerobot.policies.factory import make_policy
 from masking_helpers import sdn_with_masking
 
-from lerobot_sdn import integration
 from lerobot_sdn.masking import MaskingConfig, MaskingPipeline
-from lerobot_sdn.masking.simulator import AlohaFastSdnEnv
+from lerobot_sdn.masking.simulator.labels import AlohaFastSdnEnv
+from lerobot_sdn.plumbing import integration
 
 pytest.importorskip("gym_aloha")
 

@@ -12,9 +12,9 @@ from lerobot.policies.rtc.configuration_rtc import RTCConfig
 from masking_helpers import sdn_with_masking
 from masking_processors import save_checkpoint_processors
 
-from lerobot_sdn import integration
 from lerobot_sdn.masking import MaskingConfig, MaskingPipeline
 from lerobot_sdn.masking.pipeline import policy_replan_every
+from lerobot_sdn.plumbing import integration
 from lerobot_sdn.policies import PI0Config
 
 PATCH = "lerobot.policies.factory:make_pre_post_processors"

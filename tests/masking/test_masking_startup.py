@@ -5,8 +5,8 @@ import pytest
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking import MaskingPipeline
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 
 @pytest.mark.parametrize("missing", ["detector", "tracker"])

@@ -10,9 +10,10 @@ from lerobot.processor import TransitionKey
 from masking_helpers import ScriptedDetector, ScriptedTracker
 
 from lerobot_sdn.masking import MASKS_MISSING_KEY, MaskingConfig, ObjectMaskingStep
+from lerobot_sdn.masking.detection.source import GroundedSam2Source
+from lerobot_sdn.masking.detection.tracker import Sam2Tracker
 from lerobot_sdn.masking.geometry import dilate
-from lerobot_sdn.masking.sources import GroundedSam2Source, SimulatorSource
-from lerobot_sdn.masking.tracker import Sam2Tracker
+from lerobot_sdn.masking.simulator.source import SimulatorSource
 
 TASK = "put the carrot on the plate"
 SIZES = {"top": (48, 64), "wrist": (40, 40)}

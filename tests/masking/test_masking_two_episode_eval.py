@@ -13,13 +13,13 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from masking_helpers import ScriptedDetector, ScriptedTracker, sdn_with_masking
 from masking_processors import save_checkpoint_processors
 
-from lerobot_sdn import integration
 from lerobot_sdn.masking import (
     MASKS_MISSING_KEY,
     MaskingConfig,
     notify_episode_start,
 )
-from lerobot_sdn.masking.sources import GroundedSam2Source
+from lerobot_sdn.masking.detection.source import GroundedSam2Source
+from lerobot_sdn.plumbing import integration
 from lerobot_sdn.policies import PI0Config
 
 EPISODE_LENGTH = 7

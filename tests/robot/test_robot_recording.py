@@ -8,12 +8,12 @@ import torch
 from lerobot.datasets import LeRobotDataset
 from lerobot.rollout import BaseStrategyConfig, EpisodicStrategyConfig
 
-from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.core.config import SDNConfig
+from lerobot_sdn.core.selection import SelectionResult
+from lerobot_sdn.core.step import SDNStep
 from lerobot_sdn.recording import STEPS_FILE, DatasetStepRecorder, load_sdn_steps, step_record
 from lerobot_sdn.recording.rollout import check_recordable
 from lerobot_sdn.recording.steps import record_line
-from lerobot_sdn.step import SDNStep
-from lerobot_sdn.selection import SelectionResult
 
 NAN = float("nan")
 

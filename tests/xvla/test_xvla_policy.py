@@ -27,8 +27,9 @@ from transformers import AutoTokenizer
 
 import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
 from lerobot_sdn.adapters.xvla import hidden_tokens_as_padding
-from lerobot_sdn.corruption import mask_key, negative_observation
-from lerobot_sdn.persistence import SDN_CONFIG_NAME
+from lerobot_sdn.core.corruption import negative_observation
+from lerobot_sdn.masking.keys import mask_key
+from lerobot_sdn.plumbing.persistence import SDN_CONFIG_NAME
 
 IMAGE = "observation.images.top"
 SDN4 = ("--sdn.enable=true", "--sdn.num_samples=4", "--sdn.knn_k=2", "--sdn.top_m=2")

@@ -9,8 +9,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 from torch import Tensor
 
 from lerobot_sdn.adapters.diffusion import with_history
-from lerobot_sdn.corruption import mask_key
-from lerobot_sdn.masking.keys import MASKS_MISSING_KEY
+from lerobot_sdn.masking.keys import MASKS_MISSING_KEY, mask_key
 from lerobot_sdn.policies.common import SDNPolicyMixin
 from lerobot_sdn.policies.diffusion.configuration_diffusion import DiffusionConfig
 

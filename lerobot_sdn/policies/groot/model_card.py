@@ -9,9 +9,9 @@ import json
 
 import draccus
 
-from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.corruption import corruption_parts
-from lerobot_sdn.persistence import SDN_CONFIG_NAME
+from lerobot_sdn.core.config import SDNConfig
+from lerobot_sdn.core.corruption import corruption_parts
+from lerobot_sdn.plumbing.persistence import SDN_CONFIG_NAME
 
 
 def sdn_model_card_section(sdn: SDNConfig, repo_id: str | None) -> str:

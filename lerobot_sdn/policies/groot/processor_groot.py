@@ -7,7 +7,7 @@ which sits right after the batch step): it puts the float cameras and a handle o
 VLM-encode steps into the batch (``GrootSDNInputs``), from which the GR00T adapter encodes real and negative
 observations.
 
-The step exists only in memory (:mod:`lerobot_sdn.runtime_steps`): it is never added to a training
+The step exists only in memory (:mod:`lerobot_sdn.plumbing.runtime_steps`): it is never added to a training
 preprocessor (which lerobot-train saves into every checkpoint), and the pipeline that holds it saves itself
 without it. :class:`~lerobot_sdn.policies.groot.configuration_groot.GrootConfig` asks for it wherever a CLI
 builds a preprocessor. lerobot's factory finds :func:`make_groot_pre_post_processors` here by its naming
@@ -28,7 +28,7 @@ from lerobot.utils.constants import OBS_IMAGES
 from torch import Tensor
 
 from lerobot_sdn.adapters.groot import SDN_GROOT_INPUTS, GrootSDNInputs
-from lerobot_sdn.runtime_steps import RuntimeStep, insert_runtime_step
+from lerobot_sdn.plumbing.runtime_steps import RuntimeStep, insert_runtime_step
 
 VLM_INPUTS = ("input_ids", "attention_mask", "pixel_values", "image_grid_thw", "mm_token_type_ids",
               "pixel_values_videos", "video_grid_thw")

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from lerobot.policies.xvla.configuration_xvla import XVLAConfig as LeRobotXVLAConfig
 
 from lerobot_sdn.adapters.xvla import XVLACandidateSampler
-from lerobot_sdn.capabilities import Capabilities, Capability
+from lerobot_sdn.core.capabilities import Capabilities, Capability
 from lerobot_sdn.policies.common import SDNConfigFields, take_over_registry_slot
 
 

@@ -1,0 +1,98 @@
+"""User-facing setting errors and the one place that turns them into a command's last line.
+
+Every invalid SDN setting raises :class:`SDNConfigError`, wherever it is found: ``SDNConfig.__post_init__``
+(flags and ``sdn_config.json`` values), the policy config (checks that need the chunk or action sizes), the
+sidecar loader (the file itself), start-up checks (a detector that cannot be loaded, a port in use). It is a
+``ValueError``, so library callers catch it as before.
+
+On the command line, draccus wraps it in its own parsing errors and lerobot prints only the outermost of them
+(``Couldn't instantiate class SDNConfig using the given arguments``). :func:`reports_config_errors` wraps a
+CLI entry function: when the process is ending because of an exception whose chain holds an
+:class:`SDNConfigError`, it prints that error's one line last and exits with status 1, without a traceback.
+lerobot's own entry functions get the wrapper from :mod:`lerobot_sdn.plumbing.integration` when the plugin is
+imported; the plugin's own commands are decorated with it.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
+
+from draccus.utils import DecodingError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class SDNConfigError(ValueError):
+    """A setting that the plugin cannot run with: which field, what is wrong, what to do instead, and (for a
+    setting read from a file) the file."""
+
+    def __init__(self, field: str, problem: str, fix: str, source: str | None = None) -> None:
+        self.field = field
+        """The setting, spelled as in ``sdn_config.json`` and after ``--policy.`` (``sdn.knn_k``)."""
+        self.problem = problem
+        """What is wrong, with the allowed values or range."""
+        self.fix = fix
+        """What to do instead."""
+        self.source = source
+        """Where the settings came from when that is not only the command line, e.g. ``read from
+        /ckpt/sdn_config.json``."""
+        super().__init__(self.line())
+
+    def line(self) -> str:
+        """The whole error as one line."""
+        source = f" ({self.source})" if self.source else ""
+        return f"{self.field}: {self.problem}; {self.fix}{source}"
+
+    def read_from(self, source: str) -> SDNConfigError:
+        """The same error, naming ``source`` as where the settings came from."""
+        return SDNConfigError(self.field, self.problem, self.fix, source)
+
+
+SETTINGS_HELP = "see the settings table in the README (--policy.sdn.*)"
+
+
+def _chain(error: BaseException | None) -> Iterator[BaseException]:
+    seen: set[int] = set()
+    while error is not None and id(error) not in seen:
+        yield error
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+
+
+def find_config_error(error: BaseException | None) -> SDNConfigError | None:
+    """The SDN setting error in ``error``'s chain of causes and contexts: an :class:`SDNConfigError`, or
+    draccus's error about a value it could not decode under an ``sdn`` field (a wrong type), if any."""
+    links = list(_chain(error))
+    found = next((link for link in links if isinstance(link, SDNConfigError)), None)
+    if found is not None:
+        return found
+    for link in links:
+        if isinstance(link, DecodingError) and "sdn" in link.key_path:
+            path = list(link.key_path)
+            return SDNConfigError(".".join(path[path.index("sdn"):]), link.message, SETTINGS_HELP)
+    return None
+
+
+def reports_config_errors(entry: F) -> F:
+    """``entry`` (a command's main function) ending with an :class:`SDNConfigError`'s line as the last output.
+
+    lerobot's parser catches draccus's decoding errors, prints them and calls ``sys.exit(1)``; the
+    ``SystemExit`` then carries the error chain as its context, which is where the SDN error is found.
+    """
+
+    @functools.wraps(entry)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return entry(*args, **kwargs)
+        except BaseException as error:  # SystemExit too: see the docstring
+            config_error = find_config_error(error)
+            if config_error is None:
+                raise
+            sys.stdout.flush()
+            print(f"error: {config_error.line()}", file=sys.stderr, flush=True)
+            raise SystemExit(1) from None
+
+    return run  # type: ignore[return-value]
