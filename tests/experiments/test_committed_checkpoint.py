@@ -96,7 +96,7 @@ def test_the_demo_runs_it_on_its_training_task_and_camera():
     runs = demo.lerobot_eval_runs(args, str(CHECKPOINT), demo.trained_defaults(args))
     base, sdn = runs["lerobot's policy"], runs["with SDN"]
     train = json.loads((CHECKPOINT / "train_config.json").read_text())
-    assert "tc200" in train["dataset"]["root"]  # the TransferCube demonstrations of docs/closed_loop.md section 10
+    assert "tc200" in train["dataset"]["root"]  # the TransferCube demonstrations of docs/closed_loop.md section 2
     assert "--env.task=AlohaTransferCube-v0" in base
     _, height, width = json.loads((CHECKPOINT / "config.json").read_text())["input_features"][IMAGE]["shape"]
     assert {f"--env.observation_height={height}", f"--env.observation_width={width}"} <= set(base)
