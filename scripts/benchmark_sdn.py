@@ -50,9 +50,8 @@ def mid_sized_pi0(width: int, depth: int, device: str = "cpu", **settings):
     hooks.TINY_SIGLIP.update(hidden_size=width // 2, intermediate_size=2 * width, num_hidden_layers=depth,
                              num_attention_heads=4, patch_size=16)
     hooks.install()
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
     import lerobot_sdn  # noqa: F401
+    from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot_sdn.policies.pi0.configuration_pi0 import PI0Config
     from lerobot_sdn.policies.pi0.modeling_pi0 import PI0Policy
 
@@ -79,9 +78,8 @@ def pi0_observation(tokens: int = 48):
 def mid_sized_diffusion(width: int, depth: int, device: str = "cpu", **settings):
     """A random Diffusion Policy whose UNet has ``depth`` resolutions, ``width`` wide at the first; ``settings``
     are further ``DiffusionConfig`` fields."""
-    from lerobot.configs.types import FeatureType, PolicyFeature
-
     import lerobot_sdn  # noqa: F401
+    from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot_sdn.policies.diffusion.configuration_diffusion import DiffusionConfig
     from lerobot_sdn.policies.diffusion.modeling_diffusion import DiffusionPolicy
 

@@ -171,7 +171,8 @@ def build_tiny_groot_checkpoint(
     The action head's horizon is ``chunk_size``; ``num_steps`` is its number of flow steps (lerobot's 4 by
     default). Weights are drawn with ``torch.manual_seed(seed)``.
     """
-    from lerobot.policies.groot import GrootConfig, GrootPolicy, processor_groot
+    from lerobot.policies.groot import GrootConfig, GrootPolicy
+    from lerobot.policies.groot import processor_groot
 
     lerobot_tiny_groot_hooks.install()
     out_dir = Path(out_dir).expanduser().resolve()

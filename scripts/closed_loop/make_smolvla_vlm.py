@@ -17,8 +17,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lerobot_tiny_hooks import TINY_VOCAB_SIZE  # noqa: E402  (tiny_checkpoints puts offline_tiny on the path)
 from tiny_checkpoints import _save_tiny_smolvlm, make_tiny_tokenizer  # noqa: E402
+from lerobot_tiny_hooks import TINY_VOCAB_SIZE  # noqa: E402  (tiny_checkpoints puts offline_tiny on the path)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -32,7 +32,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE, FAN_FILE
 from lerobot_sdn.experiments.closed_loop import (
     CONDITIONS,
     TRAIN_LOG_FIELDS,
@@ -45,11 +44,12 @@ from lerobot_sdn.experiments.closed_loop import (
     eval_command,
     part_specs,
     resume_command,
-    resumed_training_curve,
     train_command,
+    resumed_training_curve,
     video_command,
     with_dropped_stats,
 )
+from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE, FAN_FILE
 from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
 from lerobot_sdn.reporting.merge import Part, merge_infos, merged_candidate_lines
 from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from gym_aloha.tasks.sim import BOX_POSE
 
 from lerobot_sdn.envs.aloha_fast import FastAlohaEnv, make_joint_env
@@ -13,8 +14,8 @@ from lerobot_sdn.envs.scripted_expert import (
     decoy_target,
     expert_succeeds,
     joint_trajectory,
-    object_poses,
     plan,
+    object_poses,
     pose_at,
     replay_rewards,
     rotated,

@@ -20,11 +20,13 @@ def test_arms_share_everything_but_sdn_flags():
         assert [f for f in arm if not f.startswith("--policy.sdn.")] == base
         assert [f for f in arm if f.startswith("--policy.sdn.")] == [
             "--policy.sdn.enable=true", f"--policy.sdn.stages={stages}", "--policy.sdn.num_samples=8"]
-    random_pick = flags("best_of_n_random")
-    assert [f for f in random_pick if not f.startswith("--policy.sdn.")] == base
-    assert [f for f in random_pick if f.startswith("--policy.sdn.")] == [
-        "--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random", "--policy.sdn.num_samples=8"]
-    assert set(CONDITIONS) == {"base", "sdn_full", "sdn_grounding", "sdn_smoothness", "best_of_n_random"}
+    for method in ("best_of_n_random", "density", "masked_input"):
+        arm = flags(method)
+        assert [f for f in arm if not f.startswith("--policy.sdn.")] == base
+        assert [f for f in arm if f.startswith("--policy.sdn.")] == [
+            "--policy.sdn.enable=true", f"--policy.sdn.method={method}", "--policy.sdn.num_samples=8"]
+    assert set(CONDITIONS) == {"base", "sdn_full", "sdn_grounding", "sdn_smoothness", "best_of_n_random", "density",
+                               "masked_input"}
 
 
 def test_unknown_condition_is_rejected():

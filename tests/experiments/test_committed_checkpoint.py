@@ -74,10 +74,9 @@ def test_lerobot_loads_it_alone_and_the_plugin_with_sdn_off_acts_bit_identically
     subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
     expected = torch.load(out)
 
+    import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import get_policy_class
-
-    import lerobot_sdn  # noqa: F401  (registers the SDN policy types, as lerobot's CLIs do)
 
     cfg = PreTrainedConfig.from_pretrained(checkpoint)
     assert not cfg.sdn.enable

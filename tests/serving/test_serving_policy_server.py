@@ -52,8 +52,8 @@ def test_lerobot_client_executes_sdn_chunks_from_the_server(tiny_checkpoints, tm
             env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     try:
         client_module = import_in(tmp_path, monkeypatch, "lerobot.async_inference.robot_client")
-        import grpc
         from lerobot.async_inference.configs import RobotClientConfig
+        import grpc
 
         grpc.channel_ready_future(grpc.insecure_channel(f"127.0.0.1:{port}")).result(timeout=DEADLINE_S)
 

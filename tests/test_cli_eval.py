@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-HOOKS = Path(__file__).resolve().parents[2] / "scripts" / "offline_tiny"
+HOOKS = Path(__file__).resolve().parents[1] / "scripts" / "offline_tiny"
 
 
 def run_eval(checkpoint: Path, output_dir: Path, *flags: str, env_type: str = "aloha") -> str:
