@@ -19,12 +19,14 @@ from __future__ import annotations
 import collections
 
 from dm_control import mujoco
+from dm_control.mujoco.wrapper import MjModel
 from dm_control.rl import control
 from gym_aloha.constants import ASSETS_DIR, DT
 from gym_aloha.env import AlohaEnv as GymAlohaEnv
 from gym_aloha.tasks.sim import InsertionTask, TransferCubeTask
 
 from lerobot_sdn.envs.configs import TASK_DESCRIPTIONS, AlohaFastEnv  # noqa: F401 - AlohaFastEnv: its config
+from lerobot_sdn.envs.two_cubes import TwoCubeTransferTask, two_cube_model
 
 OBSERVED_CAMERAS = ("top",)
 """The cameras gym-aloha's observations return (``_format_raw_obs`` reads ``images["top"]`` only)."""
@@ -59,18 +61,30 @@ class FastInsertionTask(_ObservedCamerasOnly, InsertionTask):
     """gym-aloha's ``InsertionTask`` rendering only the observed cameras."""
 
 
+class FastTwoCubeTask(_ObservedCamerasOnly, TwoCubeTransferTask):
+    """The two-cube TransferCube task (:mod:`lerobot_sdn.envs.two_cubes`) rendering only the observed cameras."""
+
+
+TWO_CUBE_XML = "two_cubes:bimanual_viperx_transfer_cube.xml"
+"""Name of the two-cube model, derived at load time from gym-aloha's TransferCube XML (no file of its own)."""
+
 _TASKS = {
     "transfer_cube": ("bimanual_viperx_transfer_cube.xml", FastTransferCubeTask),
     "insertion": ("bimanual_viperx_insertion.xml", FastInsertionTask),
+    "transfer_cube_distractor": (TWO_CUBE_XML, FastTwoCubeTask),
+    "transfer_cube_instruction": (TWO_CUBE_XML, FastTwoCubeTask),
 }
 
 
 def load_physics_without_shadows(xml_name: str) -> mujoco.Physics:
-    """A gym-aloha MuJoCo model whose renders skip the shadow map.
+    """A gym-aloha MuJoCo model (an XML of its assets, or :data:`TWO_CUBE_XML`) whose renders skip the shadow map.
 
     ``shadowsize`` is read when the first render context is made, so it is set before any render.
     """
-    physics = mujoco.Physics.from_xml_path(str(ASSETS_DIR / xml_name))
+    if xml_name == TWO_CUBE_XML:
+        physics = mujoco.Physics.from_model(MjModel(two_cube_model()))
+    else:
+        physics = mujoco.Physics.from_xml_path(str(ASSETS_DIR / xml_name))
     physics.model.vis.quality.shadowsize = 0
     return physics
 
@@ -78,8 +92,8 @@ def load_physics_without_shadows(xml_name: str) -> mujoco.Physics:
 def make_joint_env(
     task_name: str, height: int, width: int, cameras: tuple[str, ...] = OBSERVED_CAMERAS
 ) -> control.Environment:
-    """gym-aloha's joint-space dm_control env for ``task_name`` (``transfer_cube`` | ``insertion``), rendering
-    only ``cameras`` at ``height x width``, without shadows. Reset reads gym-aloha's global ``BOX_POSE``."""
+    """gym-aloha's joint-space dm_control env for ``task_name`` (a key of ``_TASKS``), rendering only ``cameras``
+    at ``height x width``, without shadows. Reset reads gym-aloha's global ``BOX_POSE``."""
     if task_name not in _TASKS:
         raise ValueError(f"aloha_fast: unknown gym-aloha task {task_name!r}; known: {sorted(_TASKS)}")
     xml_name, task_cls = _TASKS[task_name]

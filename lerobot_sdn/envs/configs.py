@@ -18,26 +18,51 @@ GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
 """Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and
 ``.../AlohaInsertion-v0``."""
 
-GYM_TASKS = {"AlohaTransferCube-v0": "transfer_cube", "AlohaInsertion-v0": "insertion"}
-"""gym-aloha gym id (without namespace) -> gym-aloha task name."""
+GYM_TASKS = {
+    "AlohaTransferCube-v0": "transfer_cube",
+    "AlohaInsertion-v0": "insertion",
+    "AlohaTransferCubeDistractor-v0": "transfer_cube_distractor",
+    "AlohaTransferCubeInstruction-v0": "transfer_cube_instruction",
+}
+"""Gym id (without namespace) -> task name: gym-aloha's two, and the two-cube tasks of
+:mod:`lerobot_sdn.envs.two_cubes`."""
+
+CUBE_PLACEHOLDER = "{cube}"
+"""Where ``transfer_cube_instruction``'s instruction names the episode's target cube (``red`` or ``blue``)."""
 
 TASK_DESCRIPTIONS = {
     "transfer_cube": "pick up the cube and hand it to the other arm",
     "insertion": "insert the peg into the socket",
+    "transfer_cube_distractor": "transfer the red cube",
+    "transfer_cube_instruction": f"transfer the {CUBE_PLACEHOLDER} cube",
 }
-"""Default natural-language instruction per gym-aloha task (the env's ``task_description``)."""
+"""Default natural-language instruction per task (the env's ``task_description``)."""
 
 ENTRY_POINT = "lerobot_sdn.envs.aloha_fast:FastAlohaEnv"
 
 
+def check_instruction(task: str, task_description: str | None) -> None:
+    """Refuse an instruction for ``transfer_cube_instruction`` that cannot name the episode's cube."""
+    if task == "transfer_cube_instruction" and task_description is not None:
+        if CUBE_PLACEHOLDER not in task_description:
+            raise ValueError(f"env.task_description: the instruction task names each episode's cube in it, so it "
+                             f"needs {CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out")
+
+ENTRY_POINTS = {
+    "transfer_cube_distractor": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
+    "transfer_cube_instruction": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
+}
+"""Tasks whose env is not :data:`ENTRY_POINT`."""
+
+
 def register_gym_ids() -> None:
-    """Register ``GYM_NAMESPACE/<gym-aloha id>`` for both tasks (idempotent)."""
+    """Register ``GYM_NAMESPACE/<gym id>`` for every task of :data:`GYM_TASKS` (idempotent)."""
     for gym_name, task in GYM_TASKS.items():
         gym_id = f"{GYM_NAMESPACE}/{gym_name}"
         if gym_id not in gym.registry:
             gym.register(
                 id=gym_id,
-                entry_point=ENTRY_POINT,
+                entry_point=ENTRY_POINTS.get(task, ENTRY_POINT),
                 max_episode_steps=300,  # as gym-aloha; lerobot passes its own episode_length
                 nondeterministic=True,
                 kwargs={"obs_type": "pixels", "task": task},
@@ -53,7 +78,8 @@ class AlohaFastEnv(AlohaEnv):
     """lerobot's ``aloha`` env config on the fast-rendering env; ``observation_height/width`` take effect.
 
     Same tasks (``--env.task=AlohaTransferCube-v0|AlohaInsertion-v0``), features, fps and episode length as
-    ``--env.type=aloha``.
+    ``--env.type=aloha``, and the two-cube tasks ``AlohaTransferCubeDistractor-v0`` (red target, blue distractor)
+    and ``AlohaTransferCubeInstruction-v0`` (the target named per episode), see ``docs/closed_loop.md``.
     """
 
     visualization_height: int = 480
@@ -63,7 +89,8 @@ class AlohaFastEnv(AlohaEnv):
     """Width of ``env.render()`` frames (lerobot-eval's videos); gym-aloha's default."""
 
     task_description: str | None = None
-    """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task."""
+    """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task. For
+    ``AlohaTransferCubeInstruction-v0`` it must contain ``{cube}``, which each episode replaces by its target."""
 
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:
@@ -72,6 +99,7 @@ class AlohaFastEnv(AlohaEnv):
         for name in sizes:
             if getattr(self, name) <= 0:
                 raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
+        check_instruction(GYM_TASKS[self.task], self.task_description)
         super().__post_init__()
 
     @property

@@ -11,6 +11,9 @@ Decoy demonstrations (:func:`decoy_target`, ``plan_poses`` of :func:`joint_traje
 grasp and hand-over motion aimed at a location drawn independently of the cube, while the cube stays where
 gym-aloha put it: a policy trained on a mix of both has an object-independent mode by construction.
 
+On the two-cube tasks (:mod:`lerobot_sdn.envs.two_cubes`) the same motion hands over either cube
+(:func:`planned_poses` with ``cube``): the target by default, the other cube for a wrong-object demonstration.
+
 MuJoCo 3 note: with gym-aloha's weld constraint (``solimp=".25 .25 0.001"``) the gripper lags its mocap target
 by centimetres and grasps fail; the mocap model is compiled with the stiffer ``WELD_SOLIMP`` (tracking error of
 a few mm). Only step 2 uses the mocap model; the judged replay runs in the unmodified joint model.
@@ -33,6 +36,7 @@ from gym_aloha.tasks.sim import BOX_POSE
 from gym_aloha.utils import sample_box_pose, sample_insertion_pose
 
 from lerobot_sdn.envs.aloha_fast import make_joint_env
+from lerobot_sdn.envs.two_cubes import CUBES, TWO_CUBE_TASKS, cube_pose, cube_poses, target_cube, two_cube_spec
 
 EPISODE_STEPS = 400
 """Control steps per episode (lerobot's ``aloha`` ``episode_length``)."""
@@ -156,6 +160,7 @@ class ExpertTask:
 EXPERT_TASKS = {
     "transfer_cube": ExpertTask("bimanual_viperx_end_effector_transfer_cube.xml", slice(16, 23)),
     "insertion": ExpertTask("bimanual_viperx_end_effector_insertion.xml", slice(16, 30)),
+    **{task: ExpertTask("bimanual_viperx_end_effector_transfer_cube.xml", slice(16, 30)) for task in TWO_CUBE_TASKS},
 }
 """gym-aloha task name -> what the expert needs to know about it."""
 
@@ -164,7 +169,21 @@ def object_poses(task_name: str, seed: int) -> np.ndarray:
     """The objects' initial poses that gym-aloha's ``reset(seed)`` puts in ``BOX_POSE``."""
     if task_name == "transfer_cube":
         return sample_box_pose(seed)
+    if task_name in TWO_CUBE_TASKS:
+        return cube_poses(seed)
     return np.concatenate(sample_insertion_pose(seed))
+
+
+def planned_poses(task_name: str, seed: int, cube: str | None = None) -> np.ndarray:
+    """What the expert plans for in episode ``seed`` (as :func:`plan` takes it): the objects' poses, or on a
+    two-cube task the pose of ``cube`` (default: the episode's target)."""
+    poses = object_poses(task_name, seed)
+    if task_name not in TWO_CUBE_TASKS:
+        if cube is not None:
+            raise ValueError(f"scripted expert: {task_name!r} has one way to succeed; a cube is chosen on "
+                             f"{TWO_CUBE_TASKS} only")
+        return poses
+    return cube_pose(poses, target_cube(task_name, seed) if cube is None else cube)
 
 
 def decoy_target(seed: int) -> np.ndarray:
@@ -179,15 +198,21 @@ def decoy_target(seed: int) -> np.ndarray:
 
 
 def plan(task_name: str, poses: np.ndarray) -> dict[str, list[Waypoint]]:
-    """Waypoints of both grippers for objects at ``poses`` (as ``object_poses``)."""
-    if task_name == "transfer_cube":
-        return transfer_cube_plan(poses[:3])
-    return insertion_plan(poses[:3], poses[7:10])
+    """Waypoints of both grippers for objects at ``poses`` (as :func:`planned_poses`: on a TransferCube task,
+    the pose of the cube to hand over)."""
+    if task_name == "insertion":
+        return insertion_plan(poses[:3], poses[7:10])
+    return transfer_cube_plan(poses[:3])
 
 
 def load_mocap_model(task_name: str) -> mujoco.MjModel:
-    """gym-aloha's mocap model of ``task_name`` with the stiffer welds (``WELD_SOLIMP``)."""
-    spec = mujoco.MjSpec.from_file(str(ASSETS_DIR / EXPERT_TASKS[task_name].mocap_xml))
+    """gym-aloha's mocap model of ``task_name`` (with the blue cube on the two-cube tasks) with the stiffer welds
+    (``WELD_SOLIMP``)."""
+    mocap_xml = EXPERT_TASKS[task_name].mocap_xml
+    if task_name in TWO_CUBE_TASKS:
+        spec = two_cube_spec(mocap_xml)
+    else:
+        spec = mujoco.MjSpec.from_file(str(ASSETS_DIR / mocap_xml))
     for weld in spec.equalities:
         weld.solimp = np.array(WELD_SOLIMP)
     return spec.compile()
@@ -199,14 +224,15 @@ def joint_trajectory(
     """Actions ``(EPISODE_STEPS, 14)`` for the joint-space env reset with ``seed``: per step, the arm joints
     the mocap model reached and the planned gripper openings (gym-aloha's action layout).
 
-    The grippers' waypoints are planned for objects at ``plan_poses`` (default: where ``seed`` puts them; a
-    decoy target aims the motion elsewhere), while the objects stay where ``seed`` puts them."""
+    The grippers' waypoints are planned for objects at ``plan_poses`` (default: :func:`planned_poses`; a decoy
+    target or the other cube of a two-cube task aims the motion elsewhere), while the objects stay where ``seed``
+    puts them."""
     if task_name not in EXPERT_TASKS:
         raise ValueError(f"scripted expert: unknown task {task_name!r}; known: {sorted(EXPERT_TASKS)}")
     model = model if model is not None else load_mocap_model(task_name)
     data = mujoco.MjData(model)
     poses = object_poses(task_name, seed)
-    waypoints = plan(task_name, poses if plan_poses is None else plan_poses)
+    waypoints = plan(task_name, planned_poses(task_name, seed) if plan_poses is None else plan_poses)
     data.qpos[:16] = START_ARM_POSE
     data.qpos[EXPERT_TASKS[task_name].object_qpos] = poses
     for index, side in enumerate(("left", "right")):
@@ -233,15 +259,51 @@ def joint_trajectory(
     return actions
 
 
-def replay_rewards(task_name: str, seed: int, actions: np.ndarray) -> np.ndarray:
-    """Rewards (0..4) of ``actions`` replayed in the official joint-space physics reset with ``seed`` (no
-    rendering)."""
+def _joint_env_reset(task_name: str, seed: int):
+    """The official joint-space physics (no rendering) reset as gym-aloha's ``reset(seed)`` resets it."""
     env = make_joint_env(task_name, height=1, width=1, cameras=())
+    if task_name in TWO_CUBE_TASKS:
+        env.task.target = target_cube(task_name, seed)
     BOX_POSE[0] = object_poses(task_name, seed)  # what gym-aloha's reset(seed) does before env.reset()
     env.reset()
+    return env
+
+
+def replay_rewards(task_name: str, seed: int, actions: np.ndarray) -> np.ndarray:
+    """Rewards (0..4) of ``actions`` replayed in the official joint-space physics reset with ``seed`` (no
+    rendering); on a two-cube task, the target cube's."""
+    env = _joint_env_reset(task_name, seed)
     return np.array([env.step(action).reward for action in actions])
 
 
-def expert_succeeds(task_name: str, seed: int) -> bool:
-    """Whether the scripted expert reaches the full reward (4, gym-aloha's ``is_success``) in the joint env."""
-    return bool((replay_rewards(task_name, seed, joint_trajectory(task_name, seed)) == 4).any())
+def replay_cube_stages(task_name: str, seed: int, actions: np.ndarray) -> dict[str, np.ndarray]:
+    """Each cube's transfer stage (0..4, ``two_cubes.transfer_stage``) per step of ``actions`` replayed on a
+    two-cube task as :func:`replay_rewards` replays them."""
+    env = _joint_env_reset(task_name, seed)
+    stages = []
+    for action in actions:
+        env.step(action)
+        stages.append(env.task.stages)
+    return {cube: np.array([step[cube] for step in stages]) for cube in CUBES}
+
+
+def first_transfer(stages: dict[str, np.ndarray]) -> str | None:
+    """The cube handed over first (stage 4; the gym env's episode ends there), ``None`` if neither is."""
+    steps = {cube: np.flatnonzero(stage == 4) for cube, stage in stages.items()}
+    done = {cube: hits[0] for cube, hits in steps.items() if len(hits)}
+    return min(done, key=done.get) if done else None
+
+
+def hands_over(task_name: str, seed: int, actions: np.ndarray, cube: str | None = None) -> bool:
+    """Whether ``actions`` replayed in the joint env reach the full reward (4, gym-aloha's ``is_success``); on a
+    two-cube task, whether they hand over ``cube`` (default: the target) before the other one."""
+    if task_name not in TWO_CUBE_TASKS:
+        return bool((replay_rewards(task_name, seed, actions) == 4).any())
+    wanted = target_cube(task_name, seed) if cube is None else cube
+    return first_transfer(replay_cube_stages(task_name, seed, actions)) == wanted
+
+
+def expert_succeeds(task_name: str, seed: int, cube: str | None = None) -> bool:
+    """Whether the scripted expert's episode ``seed`` :func:`hands_over` ``cube`` (default: the target)."""
+    actions = joint_trajectory(task_name, seed, plan_poses=planned_poses(task_name, seed, cube))
+    return hands_over(task_name, seed, actions, cube)
