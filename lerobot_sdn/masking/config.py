@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from lerobot_sdn.errors import SDNConfigError
+from lerobot_sdn.masking.keys import OBJECT_ROLES
 
 MaskSourceName = Literal["grounded_sam2", "simulator", "observation"]
 MaskType = Literal["box", "segmentation"]
@@ -39,6 +40,11 @@ class MaskingConfig:
     phrases: list[str] = field(default_factory=list)
     """Object phrases to detect, e.g. ``["carrot", "plate"]``; empty means parse them from each env's task
     instruction."""
+
+    objects: list[str] = field(default_factory=lambda: ["target"])
+    """Which of the simulator task's objects the masks cover, by role (``source='simulator'`` only):
+    ``[target]`` (default: the objects the task is about, e.g. TransferCube's cube, Insertion's peg and
+    socket), ``[distractor]`` (the two-cube tasks' other cube), or ``[target, distractor]``."""
 
     box_threshold: float = 0.35
     """Grounding-DINO box confidence (its highest token probability) below which a box is discarded."""
@@ -100,6 +106,13 @@ class MaskingConfig:
         if any("." in p for p in self.phrases):
             fail("phrases", f"phrases may not contain '.', which separates phrases in the detector prompt: "
                  f"{self.phrases!r}", "give each object as its own phrase")
+        unknown = [name for name in self.objects if name not in OBJECT_ROLES]
+        if unknown or not self.objects or len(set(self.objects)) != len(self.objects):
+            fail("objects", f"{self.objects!r} must name each of {OBJECT_ROLES} at most once, and at least one",
+                 "set e.g. --policy.sdn.masking.objects=[target] or [distractor] or [target,distractor]")
+        if self.objects != ["target"] and self.source != "simulator":
+            fail("objects", f"{self.objects!r} selects simulator objects, but source={self.source!r}",
+                 "use --policy.sdn.masking.source=simulator, or name objects with --policy.sdn.masking.phrases")
         for name in ("box_threshold", "text_threshold"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:

@@ -17,6 +17,15 @@ SEGMENTATION_FIELD = "sdn_segmentation"
 
 SEGMENTATION_PREFIX = f"{OBS_STR}.{SEGMENTATION_FIELD}"
 
+OBJECT_ROLES = ("target", "distractor")
+"""Roles a simulator task's object can have; an object of role ``OBJECT_ROLES[i]`` has role code ``i + 1``."""
+
+ROLES_FIELD = "sdn_object_roles"
+"""Name of the role codes an env publishes next to its label images: uint8 ``(K,)``, entry ``k`` the role code
+of the object labelled ``k + 1`` in this episode."""
+
+ROLES_KEY = f"{OBS_STR}.{ROLES_FIELD}"
+
 ROBOT_LABEL = 255
 """Label of robot pixels in a segmentation image; 0 is everything else and 1..254 are the task objects."""
 

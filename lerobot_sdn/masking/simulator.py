@@ -5,7 +5,10 @@ preprocessor cannot reach the simulator. The env therefore renders, next to ever
 from MuJoCo's segmentation render at the same camera and resolution: 0 = anything else, 1..K = the task
 objects, 255 = the robot. It travels in the observation as ``sdn_segmentation.<camera>`` (uint8 (1, H, W)),
 which lerobot's ``preprocess_observation`` passes through as ``observation.sdn_segmentation.<camera>``; the
-masking step with ``--policy.sdn.masking.source=simulator`` turns it into the final masks.
+masking step with ``--policy.sdn.masking.source=simulator`` turns it into the final masks. Next to them,
+``sdn_object_roles`` (uint8 (K,)) gives each object's role this episode (``masking.keys.OBJECT_ROLES``:
+the two-cube tasks' target and distractor; every object of gym-aloha's own tasks is a target), which
+``--policy.sdn.masking.objects`` selects from.
 """
 
 from __future__ import annotations
@@ -21,14 +24,16 @@ from lerobot.envs.configs import AlohaEnv, EnvConfig
 
 from lerobot_sdn.envs.configs import AlohaFastEnv
 from lerobot_sdn.envs.vector import make_env, vector_env
-from lerobot_sdn.masking.keys import ROBOT_LABEL, SEGMENTATION_FIELD
+from lerobot_sdn.masking.keys import OBJECT_ROLES, ROBOT_LABEL, ROLES_FIELD, SEGMENTATION_FIELD
 
 ALOHA_TASK_OBJECTS: dict[str, tuple[str, ...]] = {
     "insertion": ("peg", "socket"),
     "transfer_cube": ("box",),
+    "transfer_cube_distractor": ("box", "blue_box"),
+    "transfer_cube_instruction": ("box", "blue_box"),
 }
 """MuJoCo bodies of each gym-aloha task's objects; all geoms of a body belong to its object (the socket is
-``socket-1..4`` and the ``pin`` inside it, the peg ``red_peg``, the cube ``red_box``)."""
+``socket-1..4`` and the ``pin`` inside it, the peg ``red_peg``, the cubes ``red_box`` and ``blue_box``)."""
 
 ALOHA_ROBOT_PREFIX = "vx300s_"
 """Name prefix of the root bodies of the two ViperX arms."""
@@ -112,8 +117,18 @@ class AlohaLabelRenderer:
             renderer.close()
 
 
+def object_role_codes(aloha: Any) -> np.ndarray:
+    """uint8 ``(K,)`` role codes (``OBJECT_ROLES`` index + 1) of a gym-aloha env's task objects this episode:
+    its ``object_roles`` where it has them (the two-cube tasks), else every object is a target."""
+    roles = getattr(aloha, "object_roles", None)
+    if roles is None:
+        roles = ("target",) * len(ALOHA_TASK_OBJECTS[aloha.task])
+    return np.array([OBJECT_ROLES.index(role) + 1 for role in roles], dtype=np.uint8)
+
+
 class AlohaSegmentation(gym.Wrapper):
-    """Adds ``sdn_segmentation.<camera>`` label images to gym-aloha's ``pixels_agent_pos`` observations."""
+    """Adds ``sdn_segmentation.<camera>`` label images and ``sdn_object_roles`` to gym-aloha's
+    ``pixels_agent_pos`` observations."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
@@ -129,6 +144,9 @@ class AlohaSegmentation(gym.Wrapper):
                     f"{SEGMENTATION_FIELD}.{camera}": gym.spaces.Box(0, 255, (1, height, width), np.uint8)
                     for camera, (height, width) in self._cameras.items()
                 },
+                ROLES_FIELD: gym.spaces.Box(
+                    1, len(OBJECT_ROLES), (len(ALOHA_TASK_OBJECTS[aloha.task]),), np.uint8
+                ),
             }
         )
 
@@ -136,6 +154,7 @@ class AlohaSegmentation(gym.Wrapper):
         return {
             **observation,
             **{f"{SEGMENTATION_FIELD}.{camera}": self._labels(camera)[None] for camera in self._cameras},
+            ROLES_FIELD: object_role_codes(self.env.unwrapped),
         }
 
     def reset(self, **kwargs):

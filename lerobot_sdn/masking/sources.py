@@ -19,7 +19,7 @@ from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.masking.detector import GroundingDinoDetector, PhraseDetector
 from lerobot_sdn.masking.geometry import masks_to_boxes, to_uint8_hwc
 from lerobot_sdn.masking.grounding import PhraseBoxes
-from lerobot_sdn.masking.keys import ROBOT_LABEL, camera_name, segmentation_key
+from lerobot_sdn.masking.keys import OBJECT_ROLES, ROBOT_LABEL, ROLES_KEY, camera_name, segmentation_key
 from lerobot_sdn.masking.objects import CameraObjects, LocatedObjects
 from lerobot_sdn.masking.phrases import parse_phrases
 from lerobot_sdn.masking.tracker import ObjectTracker, Sam2Tracker, Track
@@ -234,10 +234,16 @@ class GroundedSam2Source:
 class SimulatorSource:
     """Ground-truth masks from label images rendered by the env (see ``lerobot_sdn.masking.simulator``):
     0 = background, 1..254 = task objects, 255 = robot. A task object that no camera sees is hidden already,
-    so nothing is ever missing."""
+    so nothing is ever missing.
 
-    def __init__(self) -> None:
+    ``objects`` are the roles (:data:`~lerobot_sdn.masking.keys.OBJECT_ROLES`) whose objects are kept; an env
+    publishes each object's role in ``observation.sdn_object_roles`` (the two-cube tasks' target and distractor);
+    where it publishes none, every labelled object is a target.
+    """
+
+    def __init__(self, objects: tuple[str, ...] | list[str] = ("target",)) -> None:
         self.counters = SourceCounters()
+        self.objects = tuple(objects)
 
     def prepare(self) -> None:
         return None
@@ -268,10 +274,9 @@ class SimulatorSource:
                     f"({image.shape[0]}, 1, {image.shape[2]}, {image.shape[3]}) to match {key}"
                 )
             labels = labels[:, 0].round().long().cpu()
-            objects = labels.masked_fill(labels == ROBOT_LABEL, 0)
-            num_objects = int(objects.max()) if objects.numel() else 0
-            object_ids = torch.arange(1, num_objects + 1)
-            masks = labels[:, None] == object_ids[None, :, None, None]
+            kept = self._kept_objects(observation, labels)
+            object_ids = torch.arange(1, kept.shape[1] + 1)
+            masks = (labels[:, None] == object_ids[None, :, None, None]) & kept[:, :, None, None]
             boxes, present = masks_to_boxes(masks)
             cameras[camera] = CameraObjects(
                 boxes=boxes, masks=masks, present=present, robot=labels == ROBOT_LABEL
@@ -281,13 +286,47 @@ class SimulatorSource:
             raise ValueError("sdn.masking: the batch has no camera images")
         return LocatedObjects(cameras=cameras, missing=[[] for _ in range(batch)])
 
+    def _kept_objects(self, observation: dict, labels: Tensor) -> Tensor:
+        """(B, K) bool: which object labels ``1..K`` of ``labels`` (B, H, W) have a role in ``objects``."""
+        objects = labels.masked_fill(labels == ROBOT_LABEL, 0)
+        if ROLES_KEY not in observation:
+            if self.objects != ("target",):
+                raise SDNConfigError(
+                    "sdn.masking.objects", f"{list(self.objects)} needs the env's object roles "
+                    f"({ROLES_KEY}), and this env publishes none: all its objects are targets",
+                    "leave --policy.sdn.masking.objects out, or use an env that publishes roles "
+                    "(--env.type=aloha_fast_sdn)",
+                )
+            num_objects = int(objects.max()) if objects.numel() else 0
+            return torch.ones(labels.shape[0], num_objects, dtype=torch.bool)
+        roles = observation[ROLES_KEY].round().long().cpu()
+        if roles.ndim != 2 or roles.shape[0] != labels.shape[0]:
+            raise ValueError(f"{ROLES_KEY} has shape {tuple(roles.shape)}; expected (B, K) with B = "
+                             f"{labels.shape[0]}")
+        if objects.numel() and int(objects.max()) > roles.shape[1]:
+            raise ValueError(f"label image has object label {int(objects.max())}, but {ROLES_KEY} names "
+                             f"{roles.shape[1]} objects")
+        if not ((roles >= 1) & (roles <= len(OBJECT_ROLES))).all():
+            raise ValueError(f"{ROLES_KEY} holds {sorted(set(roles.flatten().tolist()))}; role codes are 1.."
+                             f"{len(OBJECT_ROLES)} ({OBJECT_ROLES})")
+        codes = {name: OBJECT_ROLES.index(name) + 1 for name in self.objects}
+        for env, env_roles in enumerate(roles.tolist()):
+            absent = [name for name, code in codes.items() if code not in env_roles]
+            if absent:
+                present = [OBJECT_ROLES[code - 1] for code in env_roles]
+                raise SDNConfigError(
+                    "sdn.masking.objects", f"this task has no {absent} object (env {env}); its objects: "
+                    f"{present}", "choose among them with --policy.sdn.masking.objects=[...]",
+                )
+        return torch.isin(roles, torch.tensor(list(codes.values())))
+
 
 def make_source(config: MaskingConfig, device: str) -> MaskSource:
     """The source ``config.source`` names."""
     if config.source == "grounded_sam2":
         return GroundedSam2Source(config, device)
     if config.source == "simulator":
-        return SimulatorSource()
+        return SimulatorSource(config.objects)
     raise ValueError(
         f"sdn.masking.source: {config.source!r} has no masking step (the caller provides the masks)"
     )

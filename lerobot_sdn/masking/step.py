@@ -30,6 +30,7 @@ from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.masking.keys import (
     IMAGE_PREFIX,
     MASKS_MISSING_KEY,
+    ROLES_KEY,
     SEGMENTATION_PREFIX,
     camera_name,
     mask_key,
@@ -166,9 +167,11 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
             self.diagnostics.reused_masks += 1
         self._calls += 1
 
-        # Label images are an input of the masking step only.
+        # Label images and object roles are an input of the masking step only.
         new_observation = {
-            key: value for key, value in observation.items() if not key.startswith(f"{SEGMENTATION_PREFIX}.")
+            key: value
+            for key, value in observation.items()
+            if not key.startswith(f"{SEGMENTATION_PREFIX}.") and key != ROLES_KEY
         }
         for key in images:
             new_observation[mask_key(camera_name(key))] = masks[camera_name(key)]

@@ -25,11 +25,23 @@ def test_defaults_are_valid():
         ({"redetect_every": 0}, "redetect_every"),
         ({"replan_every": 0}, "replan_every"),
         ({"device": " "}, "device"),
+        ({"source": "simulator", "objects": ["blue"]}, "objects"),
+        ({"source": "simulator", "objects": []}, "objects"),
+        ({"source": "simulator", "objects": ["target", "target"]}, "objects"),
+        ({"source": "grounded_sam2", "objects": ["distractor"]}, "objects"),
     ],
 )
 def test_invalid_values_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=rf"^sdn\.masking\.{field}:"):
         MaskingConfig(**kwargs)
+
+
+def test_objects_name_roles_and_default_to_the_target():
+    assert MaskingConfig().objects == ["target"]  # with any source: the task's objects, as before
+    assert MaskingConfig(source="simulator", objects=["distractor", "target"]).objects == ["distractor", "target"]
+    with pytest.raises(ValueError, match=r"^sdn\.masking\.objects: \['blue'\] must name each of \('target', "
+                       r"'distractor'\)"):
+        MaskingConfig(source="simulator", objects=["blue"])
 
 
 def test_simulator_source_needs_no_checkpoints():
