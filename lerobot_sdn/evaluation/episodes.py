@@ -14,6 +14,7 @@ from typing import Any
 
 from torch import Tensor
 
+from lerobot_sdn.evaluation.episode_flags import EPISODE_FLAGS
 from lerobot_sdn.evaluation.recorder import ReplanRecord
 from lerobot_sdn.metrics import (
     action_total_variation,
@@ -41,6 +42,8 @@ class EpisodeMetrics:
         mean_candidates: candidates sampled per replanning step (per observation), over the episode's steps;
             below ``num_samples`` only with adaptive N.
         success: lerobot's own verdict for the episode.
+        wrong_object: the env handed over an object that is not the target (the two-cube tasks, which end the
+            episode there); ``None`` where the env does not report it (:mod:`lerobot_sdn.evaluation.episode_flags`).
     """
 
     n_steps: int
@@ -56,6 +59,7 @@ class EpisodeMetrics:
     candidate_spread: float | None = None
     mean_candidates: float | None = None
     success: bool | None = None
+    wrong_object: bool | None = None
 
 
 def executed_lengths(done: Tensor) -> list[int]:
@@ -70,9 +74,14 @@ def executed_lengths(done: Tensor) -> list[int]:
 
 
 def episodes_from_rollout(
-    actions: Tensor, done: Tensor, replans: Sequence[ReplanRecord] | None, fps: float | None
+    actions: Tensor,
+    done: Tensor,
+    replans: Sequence[ReplanRecord] | None,
+    fps: float | None,
+    flags: dict[str, list[bool]] | None = None,
 ) -> list[EpisodeMetrics]:
-    """One :class:`EpisodeMetrics` per environment of a rollout; ``replans`` as the policy recorded them."""
+    """One :class:`EpisodeMetrics` per environment of a rollout; ``replans`` as the policy recorded them,
+    ``flags`` per env flag of :data:`~lerobot_sdn.evaluation.episode_flags.EPISODE_FLAGS` the env reported."""
     if actions.ndim != 3 or actions.shape[:2] != done.shape:
         raise ValueError(
             f"actions (B, T, D) and done (B, T) disagree: {tuple(actions.shape)}, {tuple(done.shape)}"
@@ -90,6 +99,8 @@ def episodes_from_rollout(
         )
         if replans is not None:
             _add_replans(episode, [r for r in replans if r.step < length], b)
+        for name, values in (flags or {}).items():
+            setattr(episode, name, values[b])
         episodes.append(episode)
     return episodes
 
@@ -132,9 +143,21 @@ def aggregate(episodes: Sequence[EpisodeMetrics], replan_seconds: Sequence[float
         "pc_success": 100 * wins / len(episodes) if episodes else None,
         "pc_success_ci95": [100 * low, 100 * high],
     }
+    for name in EPISODE_FLAGS:
+        summary.update(_flag_rate(episodes, name))
     summary.update({name: mean_of([getattr(e, name) for e in episodes]) for name in MEANS})
     summary["latency"] = None if replan_seconds is None else latency_summary(replan_seconds)
     return summary
+
+
+def _flag_rate(episodes: Sequence[EpisodeMetrics], name: str) -> dict[str, Any]:
+    """``n_<name>``, ``pc_<name>`` and its Wilson interval; ``None`` unless every episode reports the flag."""
+    values = [getattr(e, name) for e in episodes]
+    if not values or None in values:
+        return {f"n_{name}": None, f"pc_{name}": None, f"pc_{name}_ci95": None}
+    low, high = wilson_interval(sum(values), len(values))
+    return {f"n_{name}": sum(values), f"pc_{name}": 100 * sum(values) / len(values),
+            f"pc_{name}_ci95": [100 * low, 100 * high]}
 
 
 def episode_rows(episodes: Sequence[EpisodeMetrics]) -> list[dict[str, Any]]:
@@ -154,6 +177,9 @@ def format_summary(name: str, summary: dict[str, Any]) -> str:
         f"JerkRMS {_fmt(summary['jerk_rms'], '.4g')}/step ({_fmt(summary['jerk_rms_per_s3'], '.4g')}/s^3)",
         f"ATV {_fmt(summary['atv'], '.4g')}/step ({_fmt(summary['atv_per_s'], '.4g')}/s)",
     ]
+    if summary.get("pc_wrong_object") is not None:
+        parts.append(f"wrong object {summary['pc_wrong_object']:.1f}% ({summary['n_wrong_object']}/"
+                     f"{summary['n_episodes']})")
     if latency is not None:
         parts.append(
             f"latency mean {_fmt(latency['mean_ms'], '.1f')} p50 {_fmt(latency['p50_ms'], '.1f')} "

@@ -7,7 +7,9 @@ imported before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot
 are:
 
 - ``rollout``: after each batched rollout, the executed actions it returns (as sent to ``env.step``) give
-  per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics.
+  per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics;
+  the env's step infos, recorded during the rollout, give outcome flags such as ``wrong_object``
+  (:mod:`lerobot_sdn.evaluation.episode_flags`).
 - ``eval_policy_all``: attaches the recorder to the policy for the run, then adds ``sdn_metrics`` to every
   ``per_task[i].metrics`` (per episode and aggregated), ``per_group[g]`` and ``overall`` (aggregated, plus a
   ``run`` description), writes one step's candidates to ``sdn_candidate_fan.json`` next to
@@ -33,11 +35,13 @@ from typing import Any
 
 from lerobot.utils.constants import ACTION
 
+from lerobot_sdn.evaluation.episode_flags import RolloutFlags, recording_flags
 from lerobot_sdn.evaluation.episodes import (
     EpisodeMetrics,
     aggregate,
     episode_rows,
     episodes_from_rollout,
+    executed_lengths,
     format_summary,
 )
 from lerobot_sdn.evaluation.recorder import ReplanRecorder, candidate_lines
@@ -96,10 +100,11 @@ class EvalCollector:
         if self.recorder is not None:
             self.recorder.start_rollout()
 
-    def end_rollout(self, env: Any, data: dict[str, Any]) -> None:
+    def end_rollout(self, env: Any, data: dict[str, Any], flags: RolloutFlags) -> None:
         fps = env.unwrapped.metadata.get("render_fps")
         replans = None if self.recorder is None else list(self.recorder.replans)
-        episodes = episodes_from_rollout(data[ACTION], data["done"], replans, fps)
+        outcomes = flags.per_episode(executed_lengths(data["done"]))
+        episodes = episodes_from_rollout(data[ACTION], data["done"], replans, fps, outcomes)
         key = self.task_of[id(env)]
         with self._lock:
             self.fps, self.batch_size = fps, data[ACTION].shape[0]
@@ -159,8 +164,9 @@ def recording_rollouts(original: Callable) -> Callable:
             return original(*args, **kwargs)
         env = signature.bind(*args, **kwargs).arguments["env"]
         collector.start_rollout()
-        data = original(*args, **kwargs)
-        collector.end_rollout(env, data)
+        with recording_flags(env) as flags:
+            data = original(*args, **kwargs)
+        collector.end_rollout(env, data, flags)
         return data
 
     return rollout
