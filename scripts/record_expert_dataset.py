@@ -13,6 +13,12 @@ when ``floor((k + 1) S) > floor(k S)``), decoy demonstrations: the expert's moti
 ``scripted_expert.decoy_target(seed)``, drawn independently of the cube, which stays where the seed put it.
 The other episodes are the same expert episodes (same seeds) as without decoys.
 
+``--distractor-share S`` (the two-cube tasks, ``AlohaTransferCubeDistractor-v0`` / ``...Instruction-v0``) makes
+a share ``S`` of the episodes, spread by the same rule, wrong-object demonstrations: the expert hands over the
+episode's other cube (blue, or on the instruction task the cube its instruction does not name) instead of the
+target; each is kept only if that cube is handed over first, as target episodes are kept only if the target is.
+Every frame's ``task`` is the env's instruction of its episode (on the instruction task it names the target).
+
     MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 .venv/bin/python scripts/record_expert_dataset.py \
         --root outputs/closed_loop/datasets/tc_120x160 --episodes 50 --task AlohaTransferCube-v0 \
         --height 120 --width 160
@@ -26,13 +32,20 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 from gym_aloha.constants import FPS, JOINTS
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
-from lerobot_sdn.envs.configs import GYM_TASKS, TASK_DESCRIPTIONS
-from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, load_mocap_model, replay_rewards
+from lerobot_sdn.envs.configs import GYM_NAMESPACE, GYM_TASKS, TASK_DESCRIPTIONS
+from lerobot_sdn.envs.scripted_expert import (
+    decoy_target,
+    hands_over,
+    joint_trajectory,
+    load_mocap_model,
+    planned_poses,
+)
+from lerobot_sdn.envs.two_cubes import TWO_CUBE_TASKS, other_cube, target_cube
 from lerobot_sdn.experiments.closed_loop import CAMERA_KEY
 
 STATE_KEY = "observation.state"
@@ -56,10 +69,14 @@ class RecordingSummary:
     decoy_share: float = 0.0
     decoy_targets: dict[int, list[float]] | None = None
     """Seed -> decoy target (x, y, z) of the decoy episodes."""
+    distractor_share: float = 0.0
+    wrong_object_seeds: list[int] | None = None
+    """Seeds of the episodes that hand over the non-target cube (two-cube tasks)."""
 
 
 def is_decoy_episode(index: int, share: float) -> bool:
-    """Whether episode ``index`` is a decoy when a share ``share`` of the episodes are, spread evenly."""
+    """Whether episode ``index`` is a decoy (or wrong-object) episode when a share ``share`` of the episodes
+    are, spread evenly."""
     return int((index + 1) * share) > int(index * share)
 
 
@@ -85,6 +102,7 @@ def record_expert_dataset(
     max_failures: int = 10,
     use_videos: bool = False,
     decoy_share: float = 0.0,
+    distractor_share: float = 0.0,
 ) -> RecordingSummary:
     """Write ``episodes`` successful expert episodes to a new LeRobotDataset at ``root`` (must not exist).
 
@@ -99,23 +117,32 @@ def record_expert_dataset(
     if decoy_share and gym_task != "AlohaTransferCube-v0":
         raise ValueError("decoy demonstrations exist for AlohaTransferCube-v0 only")
     task_name = GYM_TASKS[gym_task]
+    if not 0.0 <= distractor_share < 1.0:
+        raise ValueError(f"distractor_share must be in [0, 1), got {distractor_share}")
+    if distractor_share and task_name not in TWO_CUBE_TASKS:
+        raise ValueError("wrong-object demonstrations exist for the two-cube tasks only "
+                         f"({[gym_id for gym_id, task in GYM_TASKS.items() if task in TWO_CUBE_TASKS]})")
     instruction = instruction or TASK_DESCRIPTIONS[task_name]
     start = time.perf_counter()
     dataset = LeRobotDataset.create(
         repo_id=repo_id, fps=FPS, features=dataset_features(height, width), root=root, robot_type="aloha",
         use_videos=use_videos,
     )
-    env = FastAlohaEnv(task=task_name, obs_type="pixels_agent_pos", observation_height=height,
-                       observation_width=width)
+    env = gym.make(f"{GYM_NAMESPACE}/{gym_task}", obs_type="pixels_agent_pos", observation_height=height,
+                   observation_width=width, task_description=instruction).unwrapped
     mocap_model = load_mocap_model(task_name)
-    seeds, skipped, decoys = [], [], {}
+    seeds, skipped, decoys, wrong_object_seeds = [], [], {}, []
     seed = first_seed
     while len(seeds) < episodes:
         decoy = decoy_target(seed) if is_decoy_episode(len(seeds), decoy_share) else None
-        actions = joint_trajectory(task_name, seed, mocap_model, plan_poses=decoy).astype(np.float32)
+        wrong_cube = None
+        if is_decoy_episode(len(seeds), distractor_share):
+            wrong_cube = other_cube(target_cube(task_name, seed))
+        plan_poses = decoy if decoy is not None else planned_poses(task_name, seed, wrong_cube)
+        actions = joint_trajectory(task_name, seed, mocap_model, plan_poses=plan_poses).astype(np.float32)
         if decoy is not None:
             decoys[seed] = decoy[:3].tolist()
-        elif not (replay_rewards(task_name, seed, actions) == 4).any():
+        elif not hands_over(task_name, seed, actions, wrong_cube):
             skipped.append(seed)
             if len(skipped) >= max_failures:
                 raise RuntimeError(f"scripted expert failed on {len(skipped)} seeds: {skipped}")
@@ -127,10 +154,12 @@ def record_expert_dataset(
                 CAMERA_KEY: observation["pixels"]["top"],
                 STATE_KEY: observation["agent_pos"].astype(np.float32),
                 ACTION_KEY: action,
-                "task": instruction,
+                "task": env.task_description,
             })
             observation, *_ = env.step(action)
         dataset.save_episode()
+        if wrong_cube is not None:
+            wrong_object_seeds.append(seed)
         seeds.append(seed)
         seed += 1
     dataset.finalize()
@@ -138,6 +167,7 @@ def record_expert_dataset(
         root=str(root), repo_id=repo_id, gym_task=gym_task, instruction=instruction, image_hw=(height, width),
         episodes=len(seeds), frames=dataset.num_frames, seeds=seeds, skipped_seeds=skipped,
         seconds=round(time.perf_counter() - start, 1), decoy_share=decoy_share, decoy_targets=decoys or None,
+        distractor_share=distractor_share, wrong_object_seeds=wrong_object_seeds or None,
     )
     (Path(root) / "expert_recording.json").write_text(json.dumps(asdict(summary), indent=2) + "\n")
     return summary
@@ -156,13 +186,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--videos", action="store_true", help="store the camera as mp4 instead of PNG frames")
     parser.add_argument("--decoy-share", type=float, default=0.0,
                         help="share of decoy episodes (expert motion aimed away from the cube), spread evenly")
+    parser.add_argument("--distractor-share", type=float, default=0.0,
+                        help="two-cube tasks: share of episodes that hand over the non-target cube, spread evenly")
     args = parser.parse_args(argv)
     summary = record_expert_dataset(
         args.root, episodes=args.episodes, gym_task=args.task, repo_id=args.repo_id, height=args.height,
         width=args.width, instruction=args.instruction, first_seed=args.first_seed, use_videos=args.videos,
-        decoy_share=args.decoy_share,
+        decoy_share=args.decoy_share, distractor_share=args.distractor_share,
     )
-    print(f"{summary.episodes} episodes ({len(summary.decoy_targets or {})} decoys), {summary.frames} frames -> "
+    print(f"{summary.episodes} episodes ({len(summary.decoy_targets or {})} decoys, "
+          f"{len(summary.wrong_object_seeds or [])} wrong-object), {summary.frames} frames -> "
           f"{summary.root} ({summary.seconds} s); seeds {summary.seeds[0]}..{summary.seeds[-1]}, skipped "
           f"{summary.skipped_seeds}")
 
