@@ -195,3 +195,27 @@ def test_env_names_the_target_and_refuses_an_instruction_without_it():
 )
 def test_expert_hands_over_either_cube(task, seed, cube):
     assert expert_succeeds(task, seed, cube)
+
+
+def test_recording_spreads_wrong_object_demos_and_names_each_episodes_cube(tmp_path, monkeypatch):
+    from dm_control.mujoco import Physics
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from record_expert_dataset import ACTION_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
+
+    from lerobot_sdn.envs.scripted_expert import planned_poses
+
+    # the recorded images play no part here, and rendering would take most of the test's time
+    monkeypatch.setattr(Physics, "render", lambda self, height, width, **_: np.zeros((height, width, 3), np.uint8))
+    summary = record_expert_dataset(tmp_path / "demos", episodes=2, gym_task="AlohaTransferCubeInstruction-v0",
+                                    height=24, width=32, first_seed=0, distractor_share=0.5)
+    assert summary.seeds == [0, 1] and summary.wrong_object_seeds == [1] and not summary.skipped_seeds
+    dataset = LeRobotDataset("local/aloha_scripted", root=tmp_path / "demos")
+    frames = dataset.hf_dataset.with_format(None)
+    tasks = [dataset.meta.tasks.index[i] for i in frames["task_index"]]
+    # seed 0 names the red cube and hands it over; seed 1 names the blue one and hands over the red one
+    assert tasks[0] == tasks[399] == "transfer the red cube" and tasks[400] == tasks[-1] == "transfer the blue cube"
+    wrong = joint_trajectory("transfer_cube_instruction", 1, plan_poses=planned_poses(
+        "transfer_cube_instruction", 1, "red")).astype(np.float32)
+    np.testing.assert_array_equal(np.array(frames[ACTION_KEY][400:]), wrong)
+    with pytest.raises(ValueError, match="two-cube tasks only"):
+        record_expert_dataset(tmp_path / "other", episodes=1, gym_task="AlohaTransferCube-v0", distractor_share=0.3)
