@@ -13,11 +13,12 @@ when ``floor((k + 1) S) > floor(k S)``), decoy demonstrations: the expert's moti
 ``scripted_expert.decoy_target(seed)``, drawn independently of the cube, which stays where the seed put it.
 The other episodes are the same expert episodes (same seeds) as without decoys.
 
-``--distractor-share S`` (the two-cube tasks, ``AlohaTransferCubeDistractor-v0`` / ``...Instruction-v0``) makes
-a share ``S`` of the episodes, spread by the same rule, wrong-object demonstrations: the expert hands over the
-episode's other cube (blue, or on the instruction task the cube its instruction does not name) instead of the
-target; each is kept only if that cube is handed over first, as target episodes are kept only if the target is.
-Every frame's ``task`` is the env's instruction of its episode (on the instruction task it names the target).
+``--distractor-share S`` (the two-cube tasks, ``AlohaTransferCubeDistractor-v0`` / ``...Instruction-v0``)
+makes a share ``S`` of the episodes, spread by the same rule, wrong-object demonstrations: the expert hands
+over the episode's other cube (blue, or on the instruction task the cube its instruction does not name)
+instead of the target; each is kept only if that cube is handed over first, as target episodes are kept only
+if the target is. Every frame's ``task`` is the env's instruction of its episode (on the instruction task it
+names the target).
 
     MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 .venv/bin/python scripts/record_expert_dataset.py \
         --root outputs/closed_loop/datasets/tc_120x160 --episodes 50 --task AlohaTransferCube-v0 \
@@ -187,7 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--decoy-share", type=float, default=0.0,
                         help="share of decoy episodes (expert motion aimed away from the cube), spread evenly")
     parser.add_argument("--distractor-share", type=float, default=0.0,
-                        help="two-cube tasks: share of episodes that hand over the non-target cube, spread evenly")
+                        help="two-cube tasks: share of episodes that hand over the non-target cube, spread "
+                        "evenly")
     args = parser.parse_args(argv)
     summary = record_expert_dataset(
         args.root, episodes=args.episodes, gym_task=args.task, repo_id=args.repo_id, height=args.height,

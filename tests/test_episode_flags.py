@@ -87,6 +87,10 @@ class ReplayPolicy(torch.nn.Module):
         return self.actions[:, self.step - 1]
 
 
+def _black_render(physics, height, width, **_):
+    return np.zeros((height, width, 3), np.uint8)
+
+
 def test_lerobot_rollout_reports_wrong_object_per_episode_and_overall(monkeypatch):
     from dm_control.mujoco import Physics
     from lerobot.envs.factory import make_env
@@ -101,7 +105,7 @@ def test_lerobot_rollout_reports_wrong_object_per_episode_and_overall(monkeypatc
         joint_trajectory(task, seeds[1], plan_poses=planned_poses(task, seeds[1], "blue")),  # the blue cube
     ])
     # camera images play no part in the outcome, and rendering would take most of the test's time
-    monkeypatch.setattr(Physics, "render", lambda self, height, width, **_: np.zeros((height, width, 3), np.uint8))
+    monkeypatch.setattr(Physics, "render", _black_render)
     config = AlohaFastEnv(task="AlohaTransferCubeDistractor-v0", observation_height=24, observation_width=32)
     envs = make_env(config, n_envs=2, use_async_envs=False)
     vector = envs[config.type][0]

@@ -62,7 +62,8 @@ class FastInsertionTask(_ObservedCamerasOnly, InsertionTask):
 
 
 class FastTwoCubeTask(_ObservedCamerasOnly, TwoCubeTransferTask):
-    """The two-cube TransferCube task (:mod:`lerobot_sdn.envs.two_cubes`) rendering only the observed cameras."""
+    """The two-cube TransferCube task (:mod:`lerobot_sdn.envs.two_cubes`), rendering only the observed
+    cameras."""
 
 
 TWO_CUBE_XML = "two_cubes:bimanual_viperx_transfer_cube.xml"
@@ -77,7 +78,8 @@ _TASKS = {
 
 
 def load_physics_without_shadows(xml_name: str) -> mujoco.Physics:
-    """A gym-aloha MuJoCo model (an XML of its assets, or :data:`TWO_CUBE_XML`) whose renders skip the shadow map.
+    """A gym-aloha MuJoCo model (an XML of its assets, or :data:`TWO_CUBE_XML`) whose renders skip the shadow
+    map.
 
     ``shadowsize`` is read when the first render context is made, so it is set before any render.
     """
@@ -92,8 +94,8 @@ def load_physics_without_shadows(xml_name: str) -> mujoco.Physics:
 def make_joint_env(
     task_name: str, height: int, width: int, cameras: tuple[str, ...] = OBSERVED_CAMERAS
 ) -> control.Environment:
-    """gym-aloha's joint-space dm_control env for ``task_name`` (a key of ``_TASKS``), rendering only ``cameras``
-    at ``height x width``, without shadows. Reset reads gym-aloha's global ``BOX_POSE``."""
+    """gym-aloha's joint-space dm_control env for ``task_name`` (a key of ``_TASKS``), rendering only
+    ``cameras`` at ``height x width``, without shadows. Reset reads gym-aloha's global ``BOX_POSE``."""
     if task_name not in _TASKS:
         raise ValueError(f"aloha_fast: unknown gym-aloha task {task_name!r}; known: {sorted(_TASKS)}")
     xml_name, task_cls = _TASKS[task_name]

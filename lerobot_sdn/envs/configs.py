@@ -45,8 +45,10 @@ def check_instruction(task: str, task_description: str | None) -> None:
     """Refuse an instruction for ``transfer_cube_instruction`` that cannot name the episode's cube."""
     if task == "transfer_cube_instruction" and task_description is not None:
         if CUBE_PLACEHOLDER not in task_description:
-            raise ValueError(f"env.task_description: the instruction task names each episode's cube in it, so it "
-                             f"needs {CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out")
+            raise ValueError(
+                f"env.task_description: the instruction task names each episode's cube in it, so it needs "
+                f"{CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out"
+            )
 
 ENTRY_POINTS = {
     "transfer_cube_distractor": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
@@ -78,8 +80,9 @@ class AlohaFastEnv(AlohaEnv):
     """lerobot's ``aloha`` env config on the fast-rendering env; ``observation_height/width`` take effect.
 
     Same tasks (``--env.task=AlohaTransferCube-v0|AlohaInsertion-v0``), features, fps and episode length as
-    ``--env.type=aloha``, and the two-cube tasks ``AlohaTransferCubeDistractor-v0`` (red target, blue distractor)
-    and ``AlohaTransferCubeInstruction-v0`` (the target named per episode), see ``docs/closed_loop.md``.
+    ``--env.type=aloha``, and the two-cube tasks ``AlohaTransferCubeDistractor-v0`` (red target, blue
+    distractor) and ``AlohaTransferCubeInstruction-v0`` (the target named per episode), see
+    ``docs/closed_loop.md``.
     """
 
     visualization_height: int = 480
@@ -90,7 +93,8 @@ class AlohaFastEnv(AlohaEnv):
 
     task_description: str | None = None
     """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task. For
-    ``AlohaTransferCubeInstruction-v0`` it must contain ``{cube}``, which each episode replaces by its target."""
+    ``AlohaTransferCubeInstruction-v0`` it must contain ``{cube}``, which each episode replaces by its
+    target."""
 
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:

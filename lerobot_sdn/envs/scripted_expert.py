@@ -36,7 +36,14 @@ from gym_aloha.tasks.sim import BOX_POSE
 from gym_aloha.utils import sample_box_pose, sample_insertion_pose
 
 from lerobot_sdn.envs.aloha_fast import make_joint_env
-from lerobot_sdn.envs.two_cubes import CUBES, TWO_CUBE_TASKS, cube_pose, cube_poses, target_cube, two_cube_spec
+from lerobot_sdn.envs.two_cubes import (
+    CUBES,
+    TWO_CUBE_TASKS,
+    cube_pose,
+    cube_poses,
+    target_cube,
+    two_cube_spec,
+)
 
 EPISODE_STEPS = 400
 """Control steps per episode (lerobot's ``aloha`` ``episode_length``)."""
@@ -160,7 +167,10 @@ class ExpertTask:
 EXPERT_TASKS = {
     "transfer_cube": ExpertTask("bimanual_viperx_end_effector_transfer_cube.xml", slice(16, 23)),
     "insertion": ExpertTask("bimanual_viperx_end_effector_insertion.xml", slice(16, 30)),
-    **{task: ExpertTask("bimanual_viperx_end_effector_transfer_cube.xml", slice(16, 30)) for task in TWO_CUBE_TASKS},
+    **{
+        task: ExpertTask("bimanual_viperx_end_effector_transfer_cube.xml", slice(16, 30))
+        for task in TWO_CUBE_TASKS
+    },
 }
 """gym-aloha task name -> what the expert needs to know about it."""
 
@@ -206,8 +216,8 @@ def plan(task_name: str, poses: np.ndarray) -> dict[str, list[Waypoint]]:
 
 
 def load_mocap_model(task_name: str) -> mujoco.MjModel:
-    """gym-aloha's mocap model of ``task_name`` (with the blue cube on the two-cube tasks) with the stiffer welds
-    (``WELD_SOLIMP``)."""
+    """gym-aloha's mocap model of ``task_name`` (with the blue cube on the two-cube tasks) with the stiffer
+    welds (``WELD_SOLIMP``)."""
     mocap_xml = EXPERT_TASKS[task_name].mocap_xml
     if task_name in TWO_CUBE_TASKS:
         spec = two_cube_spec(mocap_xml)
@@ -225,8 +235,8 @@ def joint_trajectory(
     the mocap model reached and the planned gripper openings (gym-aloha's action layout).
 
     The grippers' waypoints are planned for objects at ``plan_poses`` (default: :func:`planned_poses`; a decoy
-    target or the other cube of a two-cube task aims the motion elsewhere), while the objects stay where ``seed``
-    puts them."""
+    target or the other cube of a two-cube task aims the motion elsewhere), while the objects stay where
+    ``seed`` puts them."""
     if task_name not in EXPERT_TASKS:
         raise ValueError(f"scripted expert: unknown task {task_name!r}; known: {sorted(EXPERT_TASKS)}")
     model = model if model is not None else load_mocap_model(task_name)
@@ -295,8 +305,8 @@ def first_transfer(stages: dict[str, np.ndarray]) -> str | None:
 
 
 def hands_over(task_name: str, seed: int, actions: np.ndarray, cube: str | None = None) -> bool:
-    """Whether ``actions`` replayed in the joint env reach the full reward (4, gym-aloha's ``is_success``); on a
-    two-cube task, whether they hand over ``cube`` (default: the target) before the other one."""
+    """Whether ``actions`` replayed in the joint env reach the full reward (4, gym-aloha's ``is_success``); on
+    a two-cube task, whether they hand over ``cube`` (default: the target) before the other one."""
     if task_name not in TWO_CUBE_TASKS:
         return bool((replay_rewards(task_name, seed, actions) == 4).any())
     wanted = target_cube(task_name, seed) if cube is None else cube

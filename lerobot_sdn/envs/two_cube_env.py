@@ -1,10 +1,11 @@
 """The gym env of the two-cube TransferCube tasks (``--env.task=AlohaTransferCubeDistractor-v0`` and
 ``AlohaTransferCubeInstruction-v0`` on ``aloha_fast`` / ``aloha_fast_sdn``).
 
-It is :class:`~lerobot_sdn.envs.aloha_fast.FastAlohaEnv` (same rendering, actions and observations) whose reset
-places both cubes (:func:`~lerobot_sdn.envs.two_cubes.cube_poses`) and picks the episode's target cube, and
-whose step reports ``info["wrong_object"]``: the other cube was handed over. That ends the episode as a failure,
-as a success ends it in gym-aloha, so every episode ends in one of success, ``wrong_object`` or the time limit.
+It is :class:`~lerobot_sdn.envs.aloha_fast.FastAlohaEnv` (same rendering, actions and observations) whose
+reset places both cubes (:func:`~lerobot_sdn.envs.two_cubes.cube_poses`) and picks the episode's target cube,
+and whose step reports ``info["wrong_object"]``: the other cube was handed over. That ends the episode as a
+failure, as a success ends it in gym-aloha, so every episode ends in one of success, ``wrong_object`` or the
+time limit.
 """
 
 from __future__ import annotations
@@ -60,4 +61,5 @@ class TwoCubeAlohaEnv(FastAlohaEnv):
     def step(self, action):
         observation, reward, terminated, truncated, info = super().step(action)
         wrong_object = self._env.task.wrong_object
-        return observation, reward, terminated or wrong_object, truncated, {**info, "wrong_object": wrong_object}
+        info = {**info, "wrong_object": wrong_object}
+        return observation, reward, terminated or wrong_object, truncated, info

@@ -1,21 +1,21 @@
 """Two-cube TransferCube: gym-aloha's red cube and a blue cube of the same size and physics, on one table.
 
 The scene is gym-aloha's ``bimanual_viperx_transfer_cube.xml`` (or its end-effector twin for the scripted
-expert) with a copy of its red cube's body attached at load time through ``mujoco.MjSpec``: every joint, inertia,
-contact and friction parameter is the red cube's, only the names (``blue_box``) and the colour differ. The blue
-body comes after the red one, so ``qpos[16:23]`` is still the red cube (as in gym-aloha) and ``qpos[23:30]`` the
-blue one.
+expert) with a copy of its red cube's body attached at load time through ``mujoco.MjSpec``: every joint,
+inertia, contact and friction parameter is the red cube's, only the names (``blue_box``) and the colour
+differ. The blue body comes after the red one, so ``qpos[16:23]`` is still the red cube (as in gym-aloha) and
+``qpos[23:30]`` the blue one.
 
-Poses (:func:`cube_poses`): the red cube is where gym-aloha's ``sample_box_pose(seed)`` puts it (x 0-0.2 m,
-y 0.4-0.6 m), so every seed places it as in TransferCube; the blue cube is uniform in a region
-beyond it (:data:`BLUE_REGION`, y 0.7-0.85 m), drawn from a generator of its own seeded with ``(BLUE_STREAM,
-seed)``. The regions are disjoint and 10 cm apart in y, so the cubes never overlap and no pose is ever redrawn:
-the two poses are independent (rejecting overlaps within one shared region would correlate them, -0.3 at an
-8 cm separation).
+Poses (:func:`cube_poses`): the red cube is where gym-aloha's ``sample_box_pose(seed)`` puts it (x 0-0.2 m, y
+0.4-0.6 m), so every seed places it as in TransferCube; the blue cube is uniform in a region beyond it
+(:data:`BLUE_REGION`, y 0.7-0.85 m), drawn from a generator of its own seeded with ``(BLUE_STREAM, seed)``.
+The regions are disjoint and 10 cm apart in y, so the cubes never overlap and no pose is ever redrawn: the two
+poses are independent (rejecting overlaps within one shared region would correlate them, -0.3 at an 8 cm
+separation).
 
-Success (:func:`transfer_stage`) is gym-aloha's TransferCube reward rule, applied to one named cube: 4 when the
-left gripper holds it off the table. Which cube is the target is the task's (:data:`TWO_CUBE_TASKS`): always
-red for ``transfer_cube_distractor``; drawn per seed (:func:`instructed_cube`) for
+Success (:func:`transfer_stage`) is gym-aloha's TransferCube reward rule, applied to one named cube: 4 when
+the left gripper holds it off the table. Which cube is the target is the task's (:data:`TWO_CUBE_TASKS`):
+always red for ``transfer_cube_distractor``; drawn per seed (:func:`instructed_cube`) for
 ``transfer_cube_instruction``. Handing over the other cube is ``wrong_object``.
 """
 
@@ -45,7 +45,8 @@ BLUE_RGBA = (0.0, 0.2, 1.0, 1.0)
 """Colour of the blue cube (gym-aloha's red cube is ``1 0 0 1``)."""
 
 CUBE_Z = 0.05
-"""Height (m) of both cubes' centres at reset: gym-aloha's ``sample_box_pose`` z (the cube resting on the table)."""
+"""Height (m) of both cubes' centres at reset: gym-aloha's ``sample_box_pose`` z (the cube resting on the
+table)."""
 
 BLUE_PREFIX = "blue_"
 """Prefix of the copied body's names before they are set (MuJoCo needs unique names while attaching)."""
@@ -54,8 +55,8 @@ RED_REGION = ((0.0, 0.2), (0.4, 0.6))
 """x and y ranges (m) of the red cube: gym-aloha's ``sample_box_pose``."""
 
 BLUE_REGION = ((0.0, 0.2), (0.7, 0.85))
-"""x and y ranges (m) of the blue cube: the red region's x range, 10 cm beyond it in y (the gripper's open
-fingers span ~11 cm, so grasping one cube leaves the other alone), and 15 cm deep, so that the centre crop
+"""x and y ranges (m) of the blue cube: the red region's x range, 10 cm beyond it in y (room for the open
+gripper, whose fingers open up to 5.7 cm each side of its centre), and 15 cm deep, so that the centre crop
 (128x160) of a 240x320 top camera sees the whole cube (at y = 0.9 it would touch the crop's edge)."""
 
 BLUE_STREAM = 20_260_523
@@ -109,14 +110,16 @@ def two_cube_model(xml_name: str = "bimanual_viperx_transfer_cube.xml") -> mujoc
 
 def blue_pose(seed: int) -> np.ndarray:
     """The blue cube's pose (x, y, z, quaternion) for episode ``seed``: uniform in :data:`BLUE_REGION` at
-    :data:`CUBE_Z`, upright (as gym-aloha's red cube), from numpy's PCG64 seeded with ``(BLUE_STREAM, seed)``."""
+    :data:`CUBE_Z`, upright (as gym-aloha's red cube), from numpy's PCG64 seeded with ``(BLUE_STREAM,
+    seed)``."""
     rng = np.random.default_rng((BLUE_STREAM, seed))
     (x_low, x_high), (y_low, y_high) = BLUE_REGION
     return np.array([rng.uniform(x_low, x_high), rng.uniform(y_low, y_high), CUBE_Z, 1.0, 0.0, 0.0, 0.0])
 
 
 def cube_poses(seed: int) -> np.ndarray:
-    """Both cubes' poses ``(14,)`` for episode ``seed`` in :data:`CUBES` order (what reset writes to ``qpos[16:30]``)."""
+    """Both cubes' poses ``(14,)`` for episode ``seed`` in :data:`CUBES` order (what reset writes to
+    ``qpos[16:30]``)."""
     return np.concatenate([sample_box_pose(seed), blue_pose(seed)])
 
 
@@ -142,9 +145,9 @@ def target_cube(task_name: str, seed: int) -> str:
 
 
 def transfer_stage(contacts: Iterable[GeomPair], cube_geom: str) -> int:
-    """gym-aloha's TransferCube reward for the cube ``cube_geom`` from the contacts (pairs of geom names, either
-    order): 1 touched by the right fingers, 2 and lifted off the table, 3 touched by the left fingers, 4 and off
-    the table (handed over: success)."""
+    """gym-aloha's TransferCube reward for the cube ``cube_geom`` from the contacts (pairs of geom names,
+    either order): 1 touched by the right fingers, 2 and lifted off the table, 3 touched by the left fingers,
+    4 and off the table (handed over: success)."""
     touching = {frozenset(pair) for pair in contacts}
     left = frozenset((cube_geom, "vx300s_left/10_left_gripper_finger")) in touching
     right = frozenset((cube_geom, "vx300s_right/10_right_gripper_finger")) in touching
@@ -178,8 +181,9 @@ class TwoCubeTransferTask(TransferCubeTask):
         """Each cube's :func:`transfer_stage` at the last reward."""
 
     def initialize_episode(self, physics) -> None:
-        # TransferCubeTask writes BOX_POSE[0] to the last 7 qpos (the blue cube here): write both cubes instead,
-        # with gym-aloha's own arm reset, then run the base task's initialisation as TransferCubeTask does.
+        # TransferCubeTask writes BOX_POSE[0] to the last 7 qpos (the blue cube here): write both cubes
+        # instead, with gym-aloha's own arm reset, then run the base task's initialisation as TransferCubeTask
+        # does.
         with physics.reset_context():
             physics.named.data.qpos[:16] = START_ARM_POSE
             np.copyto(physics.data.ctrl, START_ARM_POSE)

@@ -2,11 +2,11 @@
 two-cube tasks), recorded during lerobot-eval's rollouts.
 
 lerobot's ``rollout`` returns actions, rewards, successes and dones, never the envs' ``info``.
-:func:`recording_flags` wraps a vector env's ``step`` for one rollout and keeps, per step and env, each flag of
-:data:`EPISODE_FLAGS`. A vector env that resets an env in the step that ended its episode (lerobot's same-step
-autoreset) reports that step's info under ``final_info`` and the reset's at the top level, so a flag is set where
-either says so. An episode's flag is whether any of its executed steps set it; ``None`` where the env never
-reports the flag.
+:func:`recording_flags` wraps a vector env's ``step`` for one rollout and keeps, per step and env, each flag
+of :data:`EPISODE_FLAGS`. A vector env that resets an env in the step that ended its episode (lerobot's
+same-step autoreset) reports that step's info under ``final_info`` and the reset's at the top level, so a flag
+is set where either says so. An episode's flag is whether any of its executed steps set it; ``None`` where the
+env never reports the flag.
 """
 
 from __future__ import annotations
@@ -66,7 +66,8 @@ class RolloutFlags:
 
 @contextmanager
 def recording_flags(env: Any) -> Iterator[RolloutFlags]:
-    """Record the flags of ``env.step`` (a vector env) while the block runs; ``env.step`` is itself again after."""
+    """Record the flags of ``env.step`` (a vector env) while the block runs; ``env.step`` is itself again
+    after."""
     flags = RolloutFlags()
     step = env.step
     patched_before = "step" in vars(env)

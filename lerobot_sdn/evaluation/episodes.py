@@ -43,7 +43,8 @@ class EpisodeMetrics:
             below ``num_samples`` only with adaptive N.
         success: lerobot's own verdict for the episode.
         wrong_object: the env handed over an object that is not the target (the two-cube tasks, which end the
-            episode there); ``None`` where the env does not report it (:mod:`lerobot_sdn.evaluation.episode_flags`).
+            episode there); ``None`` where the env does not report it
+            (:mod:`lerobot_sdn.evaluation.episode_flags`).
     """
 
     n_steps: int

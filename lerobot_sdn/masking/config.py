@@ -108,11 +108,13 @@ class MaskingConfig:
                  f"{self.phrases!r}", "give each object as its own phrase")
         unknown = [name for name in self.objects if name not in OBJECT_ROLES]
         if unknown or not self.objects or len(set(self.objects)) != len(self.objects):
-            fail("objects", f"{self.objects!r} must name each of {OBJECT_ROLES} at most once, and at least one",
-                 "set e.g. --policy.sdn.masking.objects=[target] or [distractor] or [target,distractor]")
+            fail("objects", f"{self.objects!r} must name each of {OBJECT_ROLES} at most once, and at least "
+                 "one", "set e.g. --policy.sdn.masking.objects=[target], [distractor] or "
+                 "[target,distractor]")
         if self.objects != ["target"] and self.source != "simulator":
             fail("objects", f"{self.objects!r} selects simulator objects, but source={self.source!r}",
-                 "use --policy.sdn.masking.source=simulator, or name objects with --policy.sdn.masking.phrases")
+                 "use --policy.sdn.masking.source=simulator, or name objects with "
+                 "--policy.sdn.masking.phrases")
         for name in ("box_threshold", "text_threshold"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:

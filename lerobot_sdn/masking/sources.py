@@ -237,8 +237,8 @@ class SimulatorSource:
     so nothing is ever missing.
 
     ``objects`` are the roles (:data:`~lerobot_sdn.masking.keys.OBJECT_ROLES`) whose objects are kept; an env
-    publishes each object's role in ``observation.sdn_object_roles`` (the two-cube tasks' target and distractor);
-    where it publishes none, every labelled object is a target.
+    publishes each object's role in ``observation.sdn_object_roles`` (the two-cube tasks' target and
+    distractor); where it publishes none, every labelled object is a target.
     """
 
     def __init__(self, objects: tuple[str, ...] | list[str] = ("target",)) -> None:

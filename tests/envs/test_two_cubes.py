@@ -1,6 +1,6 @@
 """Two-cube TransferCube (``AlohaTransferCubeDistractor-v0`` / ``...Instruction-v0``): the scene against
-gym-aloha's TransferCube, the success and ``wrong_object`` rule on hand-set states, the poses, the instruction,
-and the scripted expert handing over either cube."""
+gym-aloha's TransferCube, the success and ``wrong_object`` rule on hand-set states, the poses, the
+instruction, the scripted expert handing over either cube, and recording wrong-object demonstrations."""
 
 import mujoco
 import numpy as np
@@ -82,8 +82,9 @@ def test_success_and_wrong_object_from_hand_set_states():
 
 
 def test_two_cube_model_is_transfer_cube_plus_a_copy_of_its_cube():
-    """Every array of gym-aloha's TransferCube model is the two-cube model's (on the elements they share) bit for
-    bit, and the blue cube's parameters are the red cube's, but for bookkeeping (ids, addresses), pose and colour."""
+    """Every array of gym-aloha's TransferCube model is the two-cube model's (on the elements they share) bit
+    for bit, and the blue cube's parameters are the red cube's, but for bookkeeping (ids, addresses), pose and
+    colour."""
     old = mujoco.MjModel.from_xml_path(str(ASSETS_DIR / "bimanual_viperx_transfer_cube.xml"))
     new = two_cube_model()
     counts = {"body_": old.nbody, "geom_": old.ngeom, "jnt_": old.njnt, "dof_": old.nv, "actuator_": old.nu,
@@ -111,8 +112,9 @@ def test_two_cube_model_is_transfer_cube_plus_a_copy_of_its_cube():
                 and not np.array_equal(getattr(new, name)[red], getattr(new, name)[blue])}
 
     ids = {"bodyid", "rootid", "treeid", "weldid", "dofadr", "geomadr", "jntadr", "bvhadr", "qposadr"}
-    for prefix, red, blue, own in [("body_", "box", "blue_box", {"pos"}), ("geom_", "red_box", "blue_box", {"rgba"}),
-                                   ("jnt_", "red_box_joint", "blue_box_joint", set())]:
+    pairs = [("body_", "box", "blue_box", {"pos"}), ("geom_", "red_box", "blue_box", {"rgba"}),
+             ("jnt_", "red_box_joint", "blue_box_joint", set())]
+    for prefix, red, blue, own in pairs:
         kind = {"body_": mujoco.mjtObj.mjOBJ_BODY, "geom_": mujoco.mjtObj.mjOBJ_GEOM,
                 "jnt_": mujoco.mjtObj.mjOBJ_JOINT}[prefix]
         red_id, blue_id = (mujoco.mj_name2id(new, kind, name) for name in (red, blue))
@@ -121,10 +123,10 @@ def test_two_cube_model_is_transfer_cube_plus_a_copy_of_its_cube():
 
 
 def test_parked_distractor_leaves_transfer_cube_physics_equal_up_to_rounding():
-    """Same seed and expert actions on TransferCube and on the two-cube scene with the blue cube parked on a far
-    corner of the table: equal to rounding (MuJoCo's sums now run over 28 dofs, not 22) until the gripper touches
-    the cube, which amplifies rounding (TransferCube against itself with its cube moved by 1e-16 m parts the
-    same way), and both hand the cube over."""
+    """Same seed and expert actions on TransferCube and on the two-cube scene with the blue cube parked on a
+    far corner of the table: equal to rounding (MuJoCo's sums now run over 28 dofs, not 22) until the gripper
+    touches the cube, which amplifies rounding (TransferCube against itself with its cube moved by 1e-16 m
+    parts the same way), and both hand the cube over."""
     seed = 3
     actions = joint_trajectory("transfer_cube", seed)
     one = make_joint_env("transfer_cube", 1, 1, cameras=())
@@ -154,12 +156,13 @@ def test_cube_poses_are_independent_and_never_overlap():
     for xy, ((x_low, x_high), (y_low, y_high)) in ((red, RED_REGION), (blue, BLUE_REGION)):
         assert (xy[:, 0] >= x_low).all() and (xy[:, 0] <= x_high).all()
         assert (xy[:, 1] >= y_low).all() and (xy[:, 1] <= y_high).all()
-    # 4 cm cubes: centres at least 10 cm apart in y never overlap (nor touch an open gripper around the other)
+    # 4 cm cubes: centres at least 10 cm apart in y never overlap
     assert (blue[:, 1] - red[:, 1]).min() >= 0.1
     # |r| of 2000 independent samples has a standard error of ~0.022: every pairing stays near zero
     correlations = np.corrcoef(np.concatenate([red, blue], axis=1).T)[:2, 2:]
     assert np.abs(correlations).max() < 0.07, correlations
-    np.testing.assert_allclose(np.quantile(blue, [0.25, 0.75], axis=0), [[0.05, 0.7375], [0.15, 0.8125]], atol=0.01)
+    quartiles = np.quantile(blue, [0.25, 0.75], axis=0)
+    np.testing.assert_allclose(quartiles, [[0.05, 0.7375], [0.15, 0.8125]], atol=0.01)
     np.testing.assert_array_equal(cube_poses(5)[:7], sample_box_pose(5))
     assert (blue_pose(5) == blue_pose(5)).all() and not (blue_pose(5) == blue_pose(6)).all()
     named_blue = np.array([instructed_cube(seed) == "blue" for seed in seeds])
@@ -177,8 +180,8 @@ def test_env_names_the_target_and_refuses_an_instruction_without_it():
         assert env.object_roles == (("target", "distractor") if cube == "red" else ("distractor", "target"))
         np.testing.assert_array_equal(env._env.physics.data.qpos[16:30], cube_poses(seed))  # noqa: SLF001
     assert {instructed_cube(seed) for seed in range(6)} == {"red", "blue"}
-    distractor = TwoCubeAlohaEnv("transfer_cube_distractor", obs_type="pixels_agent_pos", observation_height=24,
-                                 observation_width=32)
+    distractor = TwoCubeAlohaEnv("transfer_cube_distractor", obs_type="pixels_agent_pos",
+                                 observation_height=24, observation_width=32)
     distractor.reset(seed=1)  # instructed_cube(1) is blue, but this task's target is always red
     assert instructed_cube(1) == "blue" and distractor.task_description == "transfer the red cube"
     assert distractor.object_roles == ("target", "distractor")
@@ -197,6 +200,10 @@ def test_expert_hands_over_either_cube(task, seed, cube):
     assert expert_succeeds(task, seed, cube)
 
 
+def _black_render(physics, height, width, **_):
+    return np.zeros((height, width, 3), np.uint8)
+
+
 def test_recording_spreads_wrong_object_demos_and_names_each_episodes_cube(tmp_path, monkeypatch):
     from dm_control.mujoco import Physics
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -205,17 +212,19 @@ def test_recording_spreads_wrong_object_demos_and_names_each_episodes_cube(tmp_p
     from lerobot_sdn.envs.scripted_expert import planned_poses
 
     # the recorded images play no part here, and rendering would take most of the test's time
-    monkeypatch.setattr(Physics, "render", lambda self, height, width, **_: np.zeros((height, width, 3), np.uint8))
-    summary = record_expert_dataset(tmp_path / "demos", episodes=2, gym_task="AlohaTransferCubeInstruction-v0",
-                                    height=24, width=32, first_seed=0, distractor_share=0.5)
+    monkeypatch.setattr(Physics, "render", _black_render)
+    summary = record_expert_dataset(tmp_path / "demos", episodes=2, height=24, width=32, first_seed=0,
+                                    gym_task="AlohaTransferCubeInstruction-v0", distractor_share=0.5)
     assert summary.seeds == [0, 1] and summary.wrong_object_seeds == [1] and not summary.skipped_seeds
     dataset = LeRobotDataset("local/aloha_scripted", root=tmp_path / "demos")
     frames = dataset.hf_dataset.with_format(None)
     tasks = [dataset.meta.tasks.index[i] for i in frames["task_index"]]
     # seed 0 names the red cube and hands it over; seed 1 names the blue one and hands over the red one
-    assert tasks[0] == tasks[399] == "transfer the red cube" and tasks[400] == tasks[-1] == "transfer the blue cube"
+    assert tasks[0] == tasks[399] == "transfer the red cube"
+    assert tasks[400] == tasks[-1] == "transfer the blue cube"
     wrong = joint_trajectory("transfer_cube_instruction", 1, plan_poses=planned_poses(
         "transfer_cube_instruction", 1, "red")).astype(np.float32)
     np.testing.assert_array_equal(np.array(frames[ACTION_KEY][400:]), wrong)
     with pytest.raises(ValueError, match="two-cube tasks only"):
-        record_expert_dataset(tmp_path / "other", episodes=1, gym_task="AlohaTransferCube-v0", distractor_share=0.3)
+        record_expert_dataset(tmp_path / "other", episodes=1, gym_task="AlohaTransferCube-v0",
+                              distractor_share=0.3)

@@ -38,7 +38,8 @@ def test_invalid_values_name_the_field(kwargs, field):
 
 def test_objects_name_roles_and_default_to_the_target():
     assert MaskingConfig().objects == ["target"]  # with any source: the task's objects, as before
-    assert MaskingConfig(source="simulator", objects=["distractor", "target"]).objects == ["distractor", "target"]
+    both = ["distractor", "target"]
+    assert MaskingConfig(source="simulator", objects=both).objects == both
     with pytest.raises(ValueError, match=r"^sdn\.masking\.objects: \['blue'\] must name each of \('target', "
                        r"'distractor'\)"):
         MaskingConfig(source="simulator", objects=["blue"])

@@ -41,14 +41,16 @@ def scenes():
     """Per (task, seed): the first observation batch and each cube's pixels."""
     out = {}
     for task, seed in (("AlohaTransferCubeDistractor-v0", 0), ("AlohaTransferCubeInstruction-v0", 1)):
-        config = AlohaFastSdnEnv(task=task, observation_height=HEIGHT, observation_width=WIDTH, episode_length=5)
+        config = AlohaFastSdnEnv(task=task, observation_height=HEIGHT, observation_width=WIDTH,
+                                 episode_length=5)
         vector = config.create_envs(n_envs=1)[config.type][0]
         try:
             observation, _ = vector.reset(seed=seed)
             physics = vector.envs[0].unwrapped._env.physics  # noqa: SLF001
             pixels = {cube: _geom_pixels(physics, {f"{cube}_box"}) for cube in ("red", "blue")}
             robot = torch.from_numpy(observation["sdn_segmentation.top"][0, 0] == 255)
-            out[task] = (preprocess_observation(observation), pixels, robot, vector.call("task_description")[0])
+            instruction = vector.call("task_description")[0]
+            out[task] = (preprocess_observation(observation), pixels, robot, instruction)
         finally:
             vector.close()
     return out
@@ -101,10 +103,11 @@ def test_a_role_the_task_lacks_is_refused_in_one_line_listing_its_objects():
     with pytest.raises(SDNConfigError) as caught:  # TransferCube's one cube is a target
         SimulatorSource(("distractor",)).locate(images, None, _labels_and_roles([1]))
     assert str(caught.value) == (
-        "sdn.masking.objects: this task has no ['distractor'] object (env 0); its objects: ['target']; choose "
-        "among them with --policy.sdn.masking.objects=[...]"
+        "sdn.masking.objects: this task has no ['distractor'] object (env 0); its objects: ['target']; "
+        "choose among them with --policy.sdn.masking.objects=[...]"
     )
-    with pytest.raises(SDNConfigError, match=r"^sdn\.masking\.objects: \['distractor'\] needs the env's object roles"):
+    needs_roles = r"^sdn\.masking\.objects: \['distractor'\] needs the env's object roles"
+    with pytest.raises(SDNConfigError, match=needs_roles):
         SimulatorSource(("distractor",)).locate(images, None, _labels_and_roles(None))
     with pytest.raises(ValueError, match="role codes are 1..2"):
         SimulatorSource().locate(images, None, _labels_and_roles([3]))
