@@ -15,8 +15,9 @@ import gymnasium as gym
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
 GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
-"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and
-``.../AlohaInsertion-v0``."""
+"""Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0``,
+``.../AlohaInsertion-v0`` and the two-cube ``.../AlohaTransferCubeDistractor-v0``,
+``.../AlohaTransferCubeInstruction-v0``."""
 
 GYM_TASKS = {
     "AlohaTransferCube-v0": "transfer_cube",
@@ -40,6 +41,12 @@ TASK_DESCRIPTIONS = {
 
 ENTRY_POINT = "lerobot_sdn.envs.aloha_fast:FastAlohaEnv"
 
+ENTRY_POINTS = {
+    "transfer_cube_distractor": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
+    "transfer_cube_instruction": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
+}
+"""Tasks whose env is not :data:`ENTRY_POINT`."""
+
 
 def check_instruction(task: str, task_description: str | None) -> None:
     """Refuse an instruction for ``transfer_cube_instruction`` that cannot name the episode's cube."""
@@ -49,12 +56,6 @@ def check_instruction(task: str, task_description: str | None) -> None:
                 f"env.task_description: the instruction task names each episode's cube in it, so it needs "
                 f"{CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out"
             )
-
-ENTRY_POINTS = {
-    "transfer_cube_distractor": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
-    "transfer_cube_instruction": "lerobot_sdn.envs.two_cube_env:TwoCubeAlohaEnv",
-}
-"""Tasks whose env is not :data:`ENTRY_POINT`."""
 
 
 def register_gym_ids() -> None:
