@@ -31,6 +31,7 @@ from lerobot_sdn.masking.detection.source import GroundedSam2Source
 from lerobot_sdn.masking.keys import (
     IMAGE_PREFIX,
     MASKS_MISSING_KEY,
+    ROLES_KEY,
     SEGMENTATION_PREFIX,
     camera_name,
     mask_key,
@@ -50,9 +51,9 @@ def make_source(config: MaskingConfig, device: str) -> MaskSource:
     if config.source == "grounded_sam2":
         return GroundedSam2Source(config, device)
     if config.source == "simulator":
-        return SimulatorSource()
+        return SimulatorSource(config.objects)
     if config.source == "sham":
-        return ShamSource()
+        return ShamSource(config.objects)
     raise ValueError(
         f"sdn.masking.source: {config.source!r} has no masking step (the caller provides the masks)"
     )
@@ -181,9 +182,11 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
             self.diagnostics.reused_masks += 1
         self._calls += 1
 
-        # Label images are an input of the masking step only.
+        # Label images and object roles are an input of the masking step only.
         new_observation = {
-            key: value for key, value in observation.items() if not key.startswith(f"{SEGMENTATION_PREFIX}.")
+            key: value
+            for key, value in observation.items()
+            if not key.startswith(f"{SEGMENTATION_PREFIX}.") and key != ROLES_KEY
         }
         for key in images:
             new_observation[mask_key(key)] = masks[camera_name(key)]
