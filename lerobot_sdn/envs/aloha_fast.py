@@ -25,6 +25,7 @@ from gym_aloha.env import AlohaEnv as GymAlohaEnv
 from gym_aloha.tasks.sim import InsertionTask, TransferCubeTask
 
 from lerobot_sdn.envs.configs import TASK_DESCRIPTIONS, AlohaFastEnv  # noqa: F401 - AlohaFastEnv: its config
+from lerobot_sdn.envs.scene_shift import SceneShift
 
 OBSERVED_CAMERAS = ("top",)
 """The cameras gym-aloha's observations return (``_format_raw_obs`` reads ``images["top"]`` only)."""
@@ -100,11 +101,17 @@ class FastAlohaEnv(GymAlohaEnv):
     It also has a ``task_description`` (the instruction lerobot-eval hands language-conditioned policies as
     ``task``): gym-aloha has none, so lerobot-eval sends an empty string, and in an async vector env its
     attribute probe raises inside the worker, which shuts the worker down and fails the first step.
+
+    ``light_shift`` / ``table_shift`` shift the scene it renders (:mod:`lerobot_sdn.envs.scene_shift`).
     """
 
-    def __init__(self, task: str, *args, task_description: str | None = None, **kwargs) -> None:
+    def __init__(self, task: str, *args, task_description: str | None = None, light_shift: int = 0,
+                 table_shift: int = 0, **kwargs) -> None:
+        self.scene_shift = SceneShift(light_shift, table_shift)  # before the parent's __init__ builds the task
         super().__init__(task, *args, **kwargs)
         self.task_description = task_description if task_description is not None else TASK_DESCRIPTIONS[task]
 
     def _make_env_task(self, task_name: str) -> control.Environment:
-        return make_joint_env(task_name, self.observation_height, self.observation_width)
+        env = make_joint_env(task_name, self.observation_height, self.observation_width)
+        self.scene_shift.apply(env.physics.model)
+        return env

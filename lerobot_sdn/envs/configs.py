@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import gymnasium as gym
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
+from lerobot_sdn.envs.scene_shift import SceneShift
+
 GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
 """Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0`` and
 ``.../AlohaInsertion-v0``."""
@@ -65,6 +67,14 @@ class AlohaFastEnv(AlohaEnv):
     task_description: str | None = None
     """Instruction given to language-conditioned policies; ``None``: ``TASK_DESCRIPTIONS`` of the task."""
 
+    light_shift: int = 0
+    """Lighting shift level, 0-4 (:mod:`lerobot_sdn.envs.scene_shift`): the lights dimmed, tinted warm, turned and
+    lowered by fixed amounts per level; 0: the training scene."""
+
+    table_shift: int = 0
+    """Table colour shift level, 0-4 (:mod:`lerobot_sdn.envs.scene_shift`): the table's dark grey moved toward a
+    light wood by a quarter per level; 0: the training scene."""
+
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:
             raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
@@ -72,6 +82,7 @@ class AlohaFastEnv(AlohaEnv):
         for name in sizes:
             if getattr(self, name) <= 0:
                 raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
+        SceneShift(self.light_shift, self.table_shift)  # refuses a level that does not exist
         super().__post_init__()
 
     @property
@@ -91,4 +102,6 @@ class AlohaFastEnv(AlohaEnv):
             "visualization_height": self.visualization_height,
             "visualization_width": self.visualization_width,
             "task_description": self.task_description,
+            "light_shift": self.light_shift,
+            "table_shift": self.table_shift,
         }
