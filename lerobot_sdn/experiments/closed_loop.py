@@ -265,6 +265,10 @@ class EvalSpec:
     sdn_flags: dict[str, str] = field(default_factory=lambda: {"corruption": "state"})
     """``--policy.sdn.<key>=<value>`` flags of the SDN conditions (ignored for ``base``)."""
 
+    env_flags: dict[str, str] = field(default_factory=dict)
+    """``--env.<key>=<value>`` flags of every condition (``light_shift``, ``table_shift``); the env's defaults
+    otherwise."""
+
 
 CAMERA_KEY = "observation.images.top"
 
@@ -299,6 +303,7 @@ def eval_command(spec: EvalSpec) -> list[str]:
         f"--seed={spec.seed}",
         f"--output_dir={spec.output_dir}",
     ]
+    argv += [f"--env.{key}={value}" for key, value in spec.env_flags.items()]
     argv += [f"--policy.{key}={value}" for key, value in spec.policy_flags.items()]
     if spec.condition == "best_of_n_random":
         argv += ["--policy.sdn.enable=true", "--policy.sdn.method=best_of_n_random"]

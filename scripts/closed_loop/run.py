@@ -6,6 +6,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
+                [--env light_shift=2 ...]   # --env.KEY=VALUE for every condition: a shifted scene
                 [--part-size 50]   # in parts of 50 seeds (DIR/parts/), merged; run it again to go on after a kill
     run.py merge --parts DIR DIR ... --out DIR   # one arm evaluated in parts on consecutive seeds, as one run
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
@@ -291,6 +292,9 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--policy", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                           help="--policy.KEY=VALUE for every condition (n_action_steps=8, num_inference_steps=50; "
                                "default: the checkpoint's)")
+    evaluate.add_argument("--env", action="append", default=[], type=key_value, metavar="KEY=VALUE",
+                          help="--env.KEY=VALUE for every condition (light_shift=2, table_shift=3; default: the "
+                               "env's, the training scene)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
     evaluate.add_argument("--sdn", action="append", default=[], type=key_value, metavar="KEY=VALUE",
@@ -348,7 +352,7 @@ def main(argv: list[str] | None = None) -> None:
         for condition in args.conditions:
             spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
                             seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
-                            policy_flags=policy_flags, height=height, width=width)
+                            env_flags=dict(args.env), policy_flags=policy_flags, height=height, width=width)
             if args.part_size is None:
                 print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
             else:

@@ -43,6 +43,15 @@ def test_policy_settings_are_the_checkpoints_unless_set_then_every_arm_gets_them
         assert "--policy.n_action_steps=10" in argv and "--policy.num_inference_steps=50" in argv
 
 
+def test_env_settings_are_the_envs_unless_set_then_every_arm_gets_them():
+    assert [f for f in flags("base") if f.startswith("--env.") and f.split("=")[0] in (
+        "--env.light_shift", "--env.table_shift")] == []
+    for condition in CONDITIONS:
+        argv = eval_command(EvalSpec(Path("ckpt"), Path("out"), condition=condition,
+                                     env_flags={"light_shift": "2", "table_shift": "3"}))
+        assert "--env.light_shift=2" in argv and "--env.table_shift=3" in argv
+
+
 def test_training_curve_reads_lerobot_train_log_lines():
     from lerobot_sdn.experiments.closed_loop import training_curve
 
