@@ -31,7 +31,8 @@ class SDNConfigError(ValueError):
 
     def __init__(self, field: str, problem: str, fix: str, source: str | None = None) -> None:
         self.field = field
-        """The setting, spelled as in ``sdn_config.json`` and after ``--policy.`` (``sdn.knn_k``)."""
+        """The setting, spelled as in ``sdn_config.json`` and after ``--policy.`` (``sdn.knn_k``); an env setting as
+        after ``--`` (``env.light_shift``)."""
         self.problem = problem
         """What is wrong, with the allowed values or range."""
         self.fix = fix

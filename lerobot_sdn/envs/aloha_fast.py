@@ -7,7 +7,9 @@ render at any resolution: about 4 steps/s. This variant changes rendering only:
 * it renders only the cameras the observation returns (``top``);
 * it renders no shadow map (``shadowsize = 0``), so images lack shadows;
 * it renders at ``--env.observation_height/width``, which lerobot's ``aloha`` config declares but never passes
-  to gym-aloha (stock observations are always 480x640).
+  to gym-aloha (stock observations are always 480x640);
+* with ``--env.light_shift`` / ``--env.table_shift`` it renders a shifted scene: other lighting, another table
+  colour (:mod:`lerobot_sdn.envs.scene_shift`).
 
 The physics (XML model, control, reset, reward) is gym-aloha's own, so a state trajectory is bit-identical to
 the stock env's for the same seed and actions. The env is built inside ``gym.make`` from a gym id that
