@@ -187,3 +187,22 @@ def test_lerobot_eval_ends_a_bad_level_with_one_line():
     assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
     last = [line for line in output.splitlines() if line.strip()][-1]
     assert last.startswith("error: env.table_shift: must be one of 0, 1, 2, 3, 4, got 9;"), output[-3000:]
+
+
+def test_the_strip_shows_every_level_of_each_shift_in_its_own_row():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts/closed_loop/shift_strip.py"
+    spec = importlib.util.spec_from_file_location("shift_strip", path)
+    shift_strip = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(shift_strip)
+    height, width, bar = 24, 32, shift_strip.LABEL_HEIGHT
+    sheet = np.asarray(shift_strip.strip(7, height, width))
+    assert sheet.shape == (2 * (height + bar), 5 * width, 3)
+    for row, name in enumerate(("light_shift", "table_shift")):
+        for column, level in enumerate((0, 1, 2, 3, 4)):
+            tile = sheet[row * (height + bar) + bar:(row + 1) * (height + bar), column * width:(column + 1) * width]
+            expected = FastAlohaEnv(task="transfer_cube", obs_type="pixels_agent_pos", observation_height=height,
+                                    observation_width=width, **{name: level}).reset(seed=7)[0]["pixels"]["top"]
+            np.testing.assert_array_equal(tile, expected)
