@@ -4,6 +4,7 @@ changes the way the level says while the physics and the simulator masks stay th
 import os
 import subprocess
 import sys
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -30,15 +31,15 @@ physics compared under a shift has contacts, not only free arm motion."""
 
 
 def _state(env) -> np.ndarray:
-    data = env._env.physics.data  # noqa: SLF001 - the dm_control env is only reachable there
+    data = env._env.physics.data  # the dm_control env is only reachable there
     return np.concatenate([data.qpos, data.qvel, data.ctrl, data.act])
 
 
 def _physics_step(env, action: np.ndarray) -> float:
     """The env's step without its render: what dm_control's ``Environment.step`` does to the physics."""
-    dm_env = env._env  # noqa: SLF001
+    dm_env = env._env
     dm_env.task.before_step(action, dm_env.physics)
-    dm_env.physics.step(dm_env._n_sub_steps)  # noqa: SLF001
+    dm_env.physics.step(dm_env._n_sub_steps)
     dm_env.task.after_step(dm_env.physics)
     return dm_env.task.get_reward(dm_env.physics)
 
@@ -81,7 +82,7 @@ def test_no_shift_renders_gym_alohas_scene_bit_for_bit(task, xml, flags):
     env = FastAlohaEnv(task=task, obs_type="pixels_agent_pos", **SIZE, **flags)
     reference = mujoco.Physics.from_xml_path(str(ASSETS_DIR / xml))
     reference.model.vis.quality.shadowsize = 0
-    model = env._env.physics.model  # noqa: SLF001
+    model = env._env.physics.model
     for name in ("light_diffuse", "light_specular", "light_ambient", "light_dir", "light_pos", "geom_rgba"):
         np.testing.assert_array_equal(getattr(model, name), getattr(reference.model, name), err_msg=name)
     for name in ("ambient", "diffuse", "specular"):
@@ -92,8 +93,8 @@ def test_no_shift_renders_gym_alohas_scene_bit_for_bit(task, xml, flags):
         if step:
             image = env.step(rng.uniform(-0.3, 0.3, size=14).astype(np.float32))[0]["pixels"]["top"]
         with reference.reset_context():
-            reference.data.qpos[:] = env._env.physics.data.qpos  # noqa: SLF001
-            reference.data.qvel[:] = env._env.physics.data.qvel  # noqa: SLF001
+            reference.data.qpos[:] = env._env.physics.data.qpos
+            reference.data.qvel[:] = env._env.physics.data.qvel
         np.testing.assert_array_equal(image, reference.render(SIZE["observation_height"], SIZE["observation_width"],
                                                               camera_id="top"))
 
@@ -119,13 +120,13 @@ def test_levels_go_the_documented_way():
     """Lighting: each level darker overall, and warmer (red over blue) than the one before. Table: each level
     brighter and browner (red over blue) than the one before, as its colour nears the light wood."""
     lit = [_first_image(light_shift=level) for level in (0, *LIGHTING_LEVELS)]
-    assert all(a.mean() > b.mean() for a, b in zip(lit, lit[1:]))
+    assert all(a.mean() > b.mean() for a, b in pairwise(lit))
     warmth = [image[..., 0].sum() / image[..., 2].sum() for image in lit]
-    assert all(a < b for a, b in zip(warmth, warmth[1:]))
+    assert all(a < b for a, b in pairwise(warmth))
     tables = [_first_image(table_shift=level) for level in (0, *TABLE_LEVELS)]
-    assert all(a.mean() < b.mean() for a, b in zip(tables, tables[1:]))
+    assert all(a.mean() < b.mean() for a, b in pairwise(tables))
     browness = [(image[..., 0] - image[..., 2]).mean() for image in tables]
-    assert all(a < b for a, b in zip(browness, browness[1:]))
+    assert all(a < b for a, b in pairwise(browness))
 
 
 def _labels(gym_kwargs: dict, steps: int = 5) -> list[np.ndarray]:
@@ -182,7 +183,8 @@ def test_a_level_that_does_not_exist_is_refused_naming_the_field_and_the_levels(
 def test_lerobot_eval_ends_a_bad_level_with_one_line():
     env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
     done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", "--env.type=aloha_fast_sdn", "--env.table_shift=9",
-                           "--policy.type=diffusion"], env=env, capture_output=True, text=True, timeout=300)
+                           "--policy.type=diffusion"], env=env, capture_output=True, text=True, timeout=300,
+                          check=False)
     output = done.stdout + done.stderr
     assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
     last = [line for line in output.splitlines() if line.strip()][-1]
