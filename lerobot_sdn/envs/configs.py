@@ -73,7 +73,7 @@ class AlohaFastEnv(AlohaEnv):
 
     table_shift: int = 0
     """Table colour shift level, 0-4 (:mod:`lerobot_sdn.envs.scene_shift`): the table's dark grey moved toward a
-    light wood by a quarter per level; 0: the training scene."""
+    pale wood by a quarter per level; 0: the training scene."""
 
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:

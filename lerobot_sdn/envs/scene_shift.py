@@ -63,13 +63,13 @@ LIGHTING_LEVELS: dict[int, LightingShift] = {
 below the horizon; level 4 leaves 3.3 and 13)."""
 
 TABLE_LEVELS: dict[int, tuple[float, float, float]] = {
-    1: (0.3, 0.2625, 0.225),
-    2: (0.4, 0.325, 0.25),
-    3: (0.5, 0.3875, 0.275),
-    4: (0.6, 0.45, 0.3),
+    1: (0.35, 0.3, 0.25),
+    2: (0.5, 0.4, 0.3),
+    3: (0.65, 0.5, 0.35),
+    4: (0.8, 0.6, 0.4),
 }
 """``--env.table_shift`` levels: the table's RGB a quarter l of the way from gym-aloha's dark grey (0.2, 0.2, 0.2)
-to a light wood (0.6, 0.45, 0.3)."""
+to a pale wood (0.8, 0.6, 0.4)."""
 
 TABLE_GEOM = "table"
 """The tabletop geom of gym-aloha's ``scene.xml`` (every task includes it)."""

@@ -118,7 +118,7 @@ def _first_image(**shift) -> np.ndarray:
 
 def test_levels_go_the_documented_way():
     """Lighting: each level darker overall, and warmer (red over blue) than the one before. Table: each level
-    brighter and browner (red over blue) than the one before, as its colour nears the light wood."""
+    brighter and browner (red over blue) than the one before, as its colour nears the pale wood."""
     lit = [_first_image(light_shift=level) for level in (0, *LIGHTING_LEVELS)]
     assert all(a.mean() > b.mean() for a, b in pairwise(lit))
     warmth = [image[..., 0].sum() / image[..., 2].sum() for image in lit]
