@@ -7,7 +7,9 @@ render at any resolution: about 4 steps/s. This variant changes rendering only:
 * it renders only the cameras the observation returns (``top``);
 * it renders no shadow map (``shadowsize = 0``), so images lack shadows;
 * it renders at ``--env.observation_height/width``, which lerobot's ``aloha`` config declares but never passes
-  to gym-aloha (stock observations are always 480x640).
+  to gym-aloha (stock observations are always 480x640);
+* with ``--env.light_shift`` / ``--env.table_shift`` it renders a shifted scene: other lighting, another table
+  colour (:mod:`lerobot_sdn.envs.scene_shift`).
 
 The physics (XML model, control, reset, reward) is gym-aloha's own, so a state trajectory is bit-identical to
 the stock env's for the same seed and actions. The env is built inside ``gym.make`` from a gym id that
@@ -26,6 +28,7 @@ from gym_aloha.env import AlohaEnv as GymAlohaEnv
 from gym_aloha.tasks.sim import InsertionTask, TransferCubeTask
 
 from lerobot_sdn.envs.configs import TASK_DESCRIPTIONS, AlohaFastEnv  # noqa: F401 - AlohaFastEnv: its config
+from lerobot_sdn.envs.scene_shift import SceneShift
 from lerobot_sdn.envs.two_cubes import TwoCubeTransferTask, two_cube_model
 
 OBSERVED_CAMERAS = ("top",)
@@ -116,11 +119,17 @@ class FastAlohaEnv(GymAlohaEnv):
     It also has a ``task_description`` (the instruction lerobot-eval hands language-conditioned policies as
     ``task``): gym-aloha has none, so lerobot-eval sends an empty string, and in an async vector env its
     attribute probe raises inside the worker, which shuts the worker down and fails the first step.
+
+    ``light_shift`` / ``table_shift`` shift the scene it renders (:mod:`lerobot_sdn.envs.scene_shift`).
     """
 
-    def __init__(self, task: str, *args, task_description: str | None = None, **kwargs) -> None:
+    def __init__(self, task: str, *args, task_description: str | None = None, light_shift: int = 0,
+                 table_shift: int = 0, **kwargs) -> None:
+        self.scene_shift = SceneShift(light_shift, table_shift)  # before the parent's __init__ builds the task
         super().__init__(task, *args, **kwargs)
         self.task_description = task_description if task_description is not None else TASK_DESCRIPTIONS[task]
 
     def _make_env_task(self, task_name: str) -> control.Environment:
-        return make_joint_env(task_name, self.observation_height, self.observation_width)
+        env = make_joint_env(task_name, self.observation_height, self.observation_width)
+        self.scene_shift.apply(env.physics.model)
+        return env
