@@ -15,6 +15,7 @@ from lerobot_sdn.baselines.config import (
 )
 from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.config import MaskingConfig
+from lerobot_sdn.setting_checks import check_field_values, refuse_unused
 
 Corruption = Literal["mask", "text", "state"]
 STAGES = ("full", "grounding", "smoothness")
@@ -142,11 +143,15 @@ class SDNConfig:
             if value not in allowed:
                 fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.{name} to one of them")
 
+        check_field_values(self, "sdn.")
         for name, allowed in (("stages", STAGES), ("score", SCORES), ("corruption", CORRUPTIONS),
                               ("method", METHODS)):
             choose(name, allowed)
         for name in ("cfg", "wng", "acg", "pcd"):
             getattr(self, name).check(f"sdn.{name}")
+            if self.method != name:
+                refuse_unused(getattr(self, name), f"sdn.{name}.", None, f"sdn.method={name}",
+                              f"method={self.method!r}")
         if self.method == "pcd" and self.num_samples < 2:
             fail("num_samples", f"method='pcd' estimates densities over candidates: needs at least 2, got "
                  f"{self.num_samples}", "raise --policy.sdn.num_samples")
@@ -169,6 +174,13 @@ class SDNConfig:
         at_least("adaptive_patience", 1, "set --policy.sdn.adaptive_patience=1 or more")
         for name in ("grounding_horizon", "smoothness_horizon"):
             at_least(name, 1, f"set --policy.sdn.{name} to a number of steps, or leave it out for the default")
+        if self.score == "paper":
+            refuse_unused(self, "sdn.", ["energy_weight"], "sdn.score=official", "score='paper'")
+        if not self.enable:
+            refuse_unused(self, "sdn.", ["record_candidates"], "sdn.enable=true", "enable=false")
+        if self.masking.source == "observation":  # the caller's masks are final
+            refuse_unused(self, "sdn.", ["mask_pad_px"], "sdn.masking.source=grounded_sam2|simulator",
+                          "masking.source='observation'")
         self._check_adaptive(fail)
 
     def check_for_policy(self, chunk_size: int, n_action_steps: int, action_dim: int | None) -> None:
@@ -191,6 +203,8 @@ class SDNConfig:
 
     def _check_adaptive(self, fail: Callable[[str, str, str], None]) -> None:
         if not self.adaptive:
+            refuse_unused(self, "sdn.", ["adaptive_round", "adaptive_patience"], "sdn.adaptive=true",
+                          "adaptive=false")
             return
         if self.method != "sdn":
             fail("adaptive", f"the stopping rule watches SDN's two-stage pick, so it needs method='sdn', got "

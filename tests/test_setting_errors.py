@@ -74,13 +74,13 @@ def test_a_flag_that_names_no_setting_is_named(tiny_checkpoints):
 
 
 @pytest.mark.parametrize(
-    ("flag", "field"),
-    [("--sdn.ignore_action_dims=[99]", "sdn.ignore_action_dims"),
-     ("--sdn.pcd.base_dims=[-15]", "sdn.pcd.base_dims")],
+    ("flags", "field"),
+    [(["--sdn.ignore_action_dims=[99]"], "sdn.ignore_action_dims"),
+     (["--sdn.method=pcd", "--sdn.pcd.base_dims=[-15]"], "sdn.pcd.base_dims")],
 )
-def test_action_dimension_indices_are_range_checked(tiny_checkpoints, flag, field):
+def test_action_dimension_indices_are_range_checked(tiny_checkpoints, flags, field):
     with pytest.raises(SDNConfigError) as caught:
-        PreTrainedConfig.from_pretrained(tiny_checkpoints["pi0"], cli_overrides=["--sdn.enable=true", flag])
+        PreTrainedConfig.from_pretrained(tiny_checkpoints["pi0"], cli_overrides=["--sdn.enable=true", *flags])
     assert caught.value.field == field and "[-14, 13]" in str(caught.value)  # the checkpoint's 14 action dims
 
 

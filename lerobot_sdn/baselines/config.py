@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from lerobot_sdn.errors import SDNConfigError
+from lerobot_sdn.setting_checks import check_field_values
 
 
 def _fail(name: str, message: str, fix: str) -> None:
@@ -26,6 +27,7 @@ class GuidanceConfig:
 
     def check(self, name: str) -> None:
         """Raise :class:`~lerobot_sdn.errors.SDNConfigError` naming ``<name>.<field>`` for a bad value."""
+        check_field_values(self, f"{name}.")
         if not self.weight >= 0:
             _fail(f"{name}.weight", f"must be >= 0, got {self.weight}",
                   f"set --policy.{name}.weight=0 or more")
@@ -83,6 +85,7 @@ class PCDConfig:
 
     def check(self, name: str) -> None:
         """Raise :class:`~lerobot_sdn.errors.SDNConfigError` naming ``<name>.<field>`` for a bad value."""
+        check_field_values(self, f"{name}.")
         if not self.alpha >= 0:
             _fail(f"{name}.alpha", f"must be >= 0, got {self.alpha}", f"set --policy.{name}.alpha=0 or more")
         if not self.bandwidth_factor > 0:

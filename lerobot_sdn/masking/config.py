@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from lerobot_sdn.errors import SDNConfigError
+from lerobot_sdn.setting_checks import check_field_values, refuse_unused
 
 MaskSourceName = Literal["grounded_sam2", "simulator", "observation"]
 MaskType = Literal["box", "segmentation"]
@@ -14,6 +15,11 @@ OnMissingObject = Literal["error", "smoothness_only"]
 SOURCES = ("grounded_sam2", "simulator", "observation")
 MASK_TYPES = ("box", "segmentation")
 ON_MISSING_OBJECT = ("error", "smoothness_only")
+GROUNDED_SAM2_SETTINGS = ("detector", "tracker", "phrases", "box_threshold", "text_threshold",
+                          "on_missing_object", "redetect_every", "device", "bf16_autocast")
+"""Settings read only by ``source='grounded_sam2'`` (the simulator's masks find every object)."""
+MASKING_STEP_SETTINGS = ("mask_type", "replan_every", "debug_dir")
+"""Settings of the masking step, which ``source='observation'`` does not insert."""
 
 
 @dataclass
@@ -82,6 +88,8 @@ class MaskingConfig:
         def fail(name: str, problem: str, fix: str) -> None:
             raise SDNConfigError(f"sdn.masking.{name}", problem, fix)
 
+        check_field_values(self, "sdn.masking.")
+
         choices = (("source", SOURCES), ("mask_type", MASK_TYPES), ("on_missing_object", ON_MISSING_OBJECT))
         for name, allowed in choices:
             value = getattr(self, name)
@@ -112,3 +120,10 @@ class MaskingConfig:
         if self.device is not None and not self.device.strip():
             fail("device", "must be a torch device name such as 'cpu' or 'cuda', or None",
                  "name a device or leave --policy.sdn.masking.device out")
+        if self.source != "grounded_sam2":
+            refuse_unused(self, "sdn.masking.", GROUNDED_SAM2_SETTINGS, "sdn.masking.source=grounded_sam2",
+                          f"source={self.source!r}")
+        if self.source == "observation":
+            refuse_unused(self, "sdn.masking.", MASKING_STEP_SETTINGS,
+                          "sdn.masking.source=grounded_sam2|simulator",
+                          "source='observation' (the caller's masks, no masking step)")

@@ -119,8 +119,7 @@ def test_weight_zero_reproduces_the_plain_sampler_exactly(tiny_checkpoints, poli
         "--sdn.enable=true",
         f"--sdn.method={method}",
         f"--sdn.{method}.weight=0",
-        "--sdn.wng.layers=[0,1]",
-        "--sdn.acg.layers=[1]",
+        *{"cfg": [], "wng": ["--sdn.wng.layers=[0,1]"], "acg": ["--sdn.acg.layers=[1]"]}[method],
     )
     vanilla = vanilla_class(policy_type).from_pretrained(folder, config=cfg).eval()
     batch = observation(folder, cfg)

@@ -1,5 +1,6 @@
 import pytest
 
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.masking.config import MaskingConfig
 
 
@@ -32,8 +33,11 @@ def test_invalid_values_name_the_field(kwargs, field):
         MaskingConfig(**kwargs)
 
 
-def test_simulator_source_needs_no_checkpoints():
-    MaskingConfig(source="simulator", detector="", tracker="")
+def test_simulator_source_needs_no_checkpoints_and_refuses_the_detectors_settings():
+    MaskingConfig(source="simulator")  # the default checkpoints are never loaded (see test_masking_startup)
+    with pytest.raises(SDNConfigError, match=r"^sdn\.masking\.detector: is set to \"\" but only applies with "
+                       r"sdn\.masking\.source=grounded_sam2, and here source='simulator'"):
+        MaskingConfig(source="simulator", detector="", tracker="")
 
 
 def test_importing_masking_loads_no_model_code():

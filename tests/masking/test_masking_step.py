@@ -243,7 +243,7 @@ def test_bad_inputs_are_errors():
 
 def test_config_round_trip():
     step = ObjectMaskingStep(
-        masking=MaskingConfig(source="simulator", phrases=["cup"]),
+        masking=MaskingConfig(phrases=["cup"], box_threshold=0.5),
         mask_pad_px=5,
         replan_every=4,
         device="cpu",
