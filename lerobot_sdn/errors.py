@@ -16,6 +16,7 @@ imported; the plugin's own commands are decorated with it.
 from __future__ import annotations
 
 import functools
+import re
 import sys
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
@@ -42,16 +43,46 @@ class SDNConfigError(ValueError):
         super().__init__(self.line())
 
     def line(self) -> str:
-        """The whole error as one line."""
+        """The whole error as one line (draccus's messages hold line breaks)."""
         source = f" ({self.source})" if self.source else ""
-        return f"{self.field}: {self.problem}; {self.fix}{source}"
+        return " ".join(f"{self.field}: {self.problem}; {self.fix}{source}".split())
 
     def read_from(self, source: str) -> SDNConfigError:
         """The same error, naming ``source`` as where the settings came from."""
         return SDNConfigError(self.field, self.problem, self.fix, source)
 
+    def spelled_for(self, flag_prefix: str) -> SDNConfigError:
+        """The same error for a command whose SDN flags are ``<flag_prefix><field>`` (the policy server's
+        ``--sdn.*``) instead of ``--policy.sdn.*``."""
+        def spell(text: str) -> str:
+            return text.replace(POLICY_FLAG_PREFIX, flag_prefix)
+
+        return SDNConfigError(self.field, spell(self.problem), spell(self.fix), self.source)
+
+
+POLICY_FLAG_PREFIX = "--policy.sdn."
+"""How lerobot's commands spell SDN flags; every error's fix names them so."""
+
 
 SETTINGS_HELP = "see the settings table in the README (--policy.sdn.*)"
+
+_NOT_VALID_FOR = re.compile(r"The fields .*`sdn`.* are not valid for (\w+)")
+"""draccus's error for ``--policy.sdn.*`` flags given to a policy type without the ``sdn`` field."""
+
+
+def no_sdn_settings(policy_type: str, given: str) -> SDNConfigError:
+    """The error for SDN settings (``given``) of a policy type that has none."""
+    from lerobot_sdn.integration import sdn_policy_types
+
+    return SDNConfigError("sdn", f"policy type {policy_type!r} has no SDN settings (given {given})",
+                          f"SDN runs with {', '.join(sdn_policy_types())}; drop the --policy.sdn.* flags")
+
+
+def _policy_type_of(class_name: str) -> str:
+    from lerobot.configs.policies import PreTrainedConfig
+
+    known = PreTrainedConfig.get_known_choices()
+    return next((name for name, cls in known.items() if cls.__name__ == class_name), class_name)
 
 
 def _chain(error: BaseException | None) -> Iterator[BaseException]:
@@ -73,11 +104,15 @@ def find_config_error(error: BaseException | None) -> SDNConfigError | None:
         if isinstance(link, DecodingError) and "sdn" in link.key_path:
             path = list(link.key_path)
             return SDNConfigError(".".join(path[path.index("sdn"):]), link.message, SETTINGS_HELP)
+        not_valid = _NOT_VALID_FOR.fullmatch(link.message) if isinstance(link, DecodingError) else None
+        if not_valid is not None:
+            return no_sdn_settings(_policy_type_of(not_valid.group(1)), "--policy.sdn.* flags")
     return None
 
 
-def reports_config_errors(entry: F) -> F:
-    """``entry`` (a command's main function) ending with an :class:`SDNConfigError`'s line as the last output.
+def reports_config_errors(entry: F, *, flag_prefix: str = POLICY_FLAG_PREFIX) -> F:
+    """``entry`` (a command's main function) ending with an :class:`SDNConfigError`'s line as the last output,
+    its flags spelled ``<flag_prefix><field>``.
 
     lerobot's parser catches draccus's decoding errors, prints them and calls ``sys.exit(1)``; the
     ``SystemExit`` then carries the error chain as its context, which is where the SDN error is found.
@@ -92,7 +127,7 @@ def reports_config_errors(entry: F) -> F:
             if config_error is None:
                 raise
             sys.stdout.flush()
-            print(f"error: {config_error.line()}", file=sys.stderr, flush=True)
+            print(f"error: {config_error.spelled_for(flag_prefix).line()}", file=sys.stderr, flush=True)
             raise SystemExit(1) from None
 
     return run  # type: ignore[return-value]

@@ -20,9 +20,8 @@ from draccus.utils import DecodingError, DraccusException
 from huggingface_hub import hf_hub_download
 from huggingface_hub.errors import EntryNotFoundError, LocalEntryNotFoundError
 
-from lerobot_sdn import integration
 from lerobot_sdn.config import SDNConfig
-from lerobot_sdn.errors import SETTINGS_HELP, SDNConfigError, find_config_error
+from lerobot_sdn.errors import SETTINGS_HELP, SDNConfigError, find_config_error, no_sdn_settings
 
 SDN_CONFIG_NAME = "sdn_config.json"
 SDN_FLAG_PREFIX = "--sdn."
@@ -129,10 +128,7 @@ def with_sidecar(from_pretrained: Callable) -> Callable:
         config = from_pretrained(cls, pretrained_name_or_path, cli_overrides=others, **kwargs)
         if not isinstance(getattr(config, "sdn", None), SDNConfig):
             if sdn_flags:
-                raise SDNConfigError("sdn",
-                                     f"policy type {config.type!r} has no SDN settings (given {sdn_flags})",
-                                     f"SDN runs with {', '.join(integration.sdn_policy_types())}; drop the "
-                                     "--policy.sdn.* flags")
+                raise no_sdn_settings(config.type, str(sdn_flags))
             return config
         sidecar = find_sdn_config(pretrained_name_or_path, **_hub_kwargs(kwargs))
         config.sdn = load_sdn_config(sidecar, sdn_flags)
