@@ -100,7 +100,9 @@ PATCHES: tuple[Patch, ...] = (
           "ATV", only_if_loaded=True),
     Patch("lerobot.scripts.lerobot_eval:eval_policy_all",
           "lerobot_sdn.evaluation.lerobot_eval_hook:adding_sdn_metrics",
-          "eval_info.json gains sdn_metrics (per episode, task, group, overall)", only_if_loaded=True),
+          "eval_info.json gains sdn_metrics (per episode, task, group, overall); before the first episode, the "
+          "envs' cameras are checked against the policy (the size a non-resizing policy was trained on, the "
+          "label images of simulator masks)", only_if_loaded=True),
     *(Patch(f"lerobot.scripts.{module}:{entry}", "lerobot_sdn.errors:reports_config_errors",
             f"{command} prints draccus's outermost parsing error; an invalid SDN setting must end the "
             "command as its last line, without a traceback", only_if_loaded=True)

@@ -8,7 +8,8 @@ are:
 
 - ``rollout``: after each batched rollout, the executed actions it returns (as sent to ``env.step``) give
   per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics.
-- ``eval_policy_all``: attaches the recorder to the policy for the run, then adds ``sdn_metrics`` to every
+- ``eval_policy_all``: checks the envs' cameras against the policy (:mod:`lerobot_sdn.run_inputs`) before the
+  first episode, attaches the recorder to the policy for the run, then adds ``sdn_metrics`` to every
   ``per_task[i].metrics`` (per episode and aggregated), ``per_group[g]`` and ``overall`` (aggregated, plus a
   ``run`` description), writes one step's candidates to ``sdn_candidate_fan.json`` next to
   ``eval_info.json``, and logs one summary line per group and overall.
@@ -33,6 +34,7 @@ from typing import Any
 
 from lerobot.utils.constants import ACTION
 
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.evaluation.episodes import (
     EpisodeMetrics,
     aggregate,
@@ -41,6 +43,7 @@ from lerobot_sdn.evaluation.episodes import (
     format_summary,
 )
 from lerobot_sdn.evaluation.recorder import ReplanRecorder, candidate_lines
+from lerobot_sdn.run_inputs import check_env_inputs
 
 logger = logging.getLogger("lerobot_sdn")
 
@@ -85,12 +88,7 @@ class EvalCollector:
         sdn = getattr(policy.config, "sdn", None)
         self.candidates_file: Path | None = None
         if sdn is not None and sdn.enable and sdn.record_candidates and self.recorder is not None:
-            if output_dir is None:
-                raise ValueError("sdn.record_candidates: lerobot-eval gave no output folder to write "
-                                 f"{CANDIDATES_FILE} to")
-            output_dir.mkdir(parents=True, exist_ok=True)
-            self.candidates_file = output_dir / CANDIDATES_FILE
-            self.candidates_file.write_text("")
+            self.candidates_file = _empty_candidates_file(output_dir)
 
     def start_rollout(self) -> None:
         if self.recorder is not None:
@@ -148,6 +146,22 @@ class EvalCollector:
         info["overall"]["sdn_metrics"] = overall
 
 
+def _empty_candidates_file(output_dir: Path | None) -> Path:
+    """``output_dir/sdn_candidates.jsonl``, created empty before the first episode."""
+    if output_dir is None:
+        raise SDNConfigError("sdn.record_candidates", f"lerobot-eval gave no output folder to write "
+                             f"{CANDIDATES_FILE} to", "set --output_dir")
+    path = output_dir / CANDIDATES_FILE
+    try:
+        output_dir.mkdir(parents=True, exist_ok=True)
+        path.write_text("")
+    except OSError as error:
+        raise SDNConfigError("sdn.record_candidates", f"cannot write {path} ({type(error).__name__}: "
+                             f"{error.strerror})", "choose a writable --output_dir, or drop "
+                             "--policy.sdn.record_candidates") from None
+    return path
+
+
 def recording_rollouts(original: Callable) -> Callable:
     """lerobot-eval's ``rollout`` that hands each rollout's executed actions to the running collector."""
     signature = inspect.signature(original)
@@ -193,6 +207,7 @@ def adding_sdn_metrics(original: Callable) -> Callable:
         bound.apply_defaults()
         arguments = bound.arguments
         policy = arguments["policy"]
+        check_env_inputs(arguments["envs"], policy.config, arguments["preprocessor"])
         collector = EvalCollector(
             arguments["envs"], policy, records_policy=arguments["max_parallel_tasks"] <= 1,
             output_dir=_output_dir(arguments), n_episodes=arguments["n_episodes"],

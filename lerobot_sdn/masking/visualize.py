@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import errno
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import Tensor
+
+from lerobot_sdn.errors import SDNConfigError
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +51,14 @@ class MaskRecorder:
     when the next episode starts or at ``flush()``."""
 
     def __init__(self, folder: Path, fps: int = 2) -> None:
+        try:  # now, so that a folder that cannot be written stops the run before its first step
+            folder.mkdir(parents=True, exist_ok=True)
+            if not os.access(folder, os.W_OK):
+                raise PermissionError(errno.EACCES, "not writable")
+        except OSError as error:
+            raise SDNConfigError("sdn.masking.debug_dir", f"cannot write into {folder} ({type(error).__name__}: "
+                                 f"{error.strerror})", "name a writable folder with "
+                                 "--policy.sdn.masking.debug_dir, or leave it out") from None
         self.folder = folder
         self.fps = fps
         self.episode = 0

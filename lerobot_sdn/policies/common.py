@@ -60,6 +60,13 @@ class SDNConfigFields:
                                      f"{unsupported[value]}", f"choose another --policy.sdn.{name}")
 
     @property
+    def resizes_images(self) -> bool:
+        """Whether the policy brings every camera image to its model's own size (PI0's and SmolVLA's padded
+        resize, X-VLA's and GR00T's processors), so that any camera size works; a policy that does not takes
+        images of the size it was trained on only (see :mod:`lerobot_sdn.run_inputs`)."""
+        return True
+
+    @property
     def sdn_candidate_length(self) -> int:
         """Steps of one candidate as SDN scores it, from the first step that is executed to the end of what the
         model predicts (the chunk, for policies whose chunks start at the current step)."""
