@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
+import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -59,15 +60,18 @@ class SDNStep:
         return self.positives.shape[1]
 
     def summary(self) -> str:
-        """One log line: chosen candidates with their scores."""
+        """One log line: chosen candidates with the scores that were computed. A score no environment has (a
+        stage that did not run, a baseline's pick) is left out, one that an environment lacks (its grounding
+        skipped for a missing object) is ``-``: NaN marks a score not computed, never a value."""
         rows = torch.arange(self.chunk.shape[0])
         idx = self.selection.index.cpu()
-        grounding = self.selection.grounding.cpu()[rows, idx]
-        smoothness = self.selection.smoothness.cpu()[rows, idx]
         adaptive = "" if self.adaptive_limit is None else f" (adaptive, at most {self.adaptive_limit})"
-        return (f"{self.method.upper()} picked {idx.tolist()} of {self.num_candidates}{adaptive} | grounding R="
-                f"{[round(v, 4) for v in grounding.tolist()]} | smoothness S={[round(v, 4) for v in smoothness.tolist()]}"
-                f" | {self.seconds * 1000:.0f} ms")
+        parts = [f"{self.method.upper()} picked {idx.tolist()} of {self.num_candidates}{adaptive}"]
+        for label, scores in (("grounding R", self.selection.grounding), ("smoothness S", self.selection.smoothness)):
+            picked = scores.cpu()[rows, idx].tolist()
+            if not all(math.isnan(v) for v in picked):
+                parts.append(f"{label}=[{', '.join('-' if math.isnan(v) else str(round(v, 4)) for v in picked)}]")
+        return " | ".join([*parts, f"{self.seconds * 1000:.0f} ms"])
 
 
 def _batch_size(batch: dict[str, Any]) -> int:
