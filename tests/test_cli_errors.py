@@ -1,35 +1,19 @@
 """Every command ends an invalid SDN setting, from flags or from ``sdn_config.json``, with a last line that
 names the setting, what is allowed and (for a file) the file, and prints no traceback.
 
-``lerobot-eval --policy.type`` runs as its real console script. The other cases run one after another in
-one fresh interpreter, each command's entry point called as its console script calls it (the command's module
-imported first, the plugin loaded by the entry point), so the test pays lerobot's import once.
+``lerobot-eval --policy.type`` runs as its real console script, the other cases one after another in one
+fresh interpreter (tests/cli_driver.py). A port in use: tests/test_startup_checks.py.
 """
 
-import json
-import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from cli_driver import ENV, assert_ends_with, run_commands
 
 from lerobot_sdn.persistence import SDN_CONFIG_NAME
-
-HOOKS = Path(__file__).resolve().parents[1] / "scripts" / "offline_tiny"
-ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1",
-       "PYTHONPATH": str(HOOKS)}  # the test-only tiny-model hooks, see scripts/offline_tiny
-
-
-def last_line(output: str) -> str:
-    return [line for line in output.splitlines() if line.strip()][-1]
-
-
-def assert_ends_with(output: str, *words: str) -> None:
-    line = last_line(output)
-    assert line.startswith("error: ") and all(word in line for word in words), output[-3000:]
-    assert "Traceback" not in output, output[-3000:]
 
 
 @pytest.fixture
@@ -54,41 +38,6 @@ def test_lerobot_eval_policy_type_flags():
     assert_ends_with(done.stdout + done.stderr, "sdn.knn_k", "[1, 3]", "got 4", "--policy.sdn.knn_k")
 
 
-DRIVER = """
-import contextlib, importlib, io, json, sys
-from concurrent import futures
-
-# each command's module first, as its console script imports it
-import lerobot.scripts.lerobot_eval, lerobot.scripts.lerobot_rollout, lerobot.scripts.lerobot_train
-
-def run(entry, argv):
-    module, name = entry.split(":")
-    sys.argv = argv
-    output = io.StringIO()
-    with contextlib.redirect_stdout(output), contextlib.redirect_stderr(output):
-        try:
-            getattr(importlib.import_module(module), name)()
-            code = 0
-        except SystemExit as stop:
-            code = stop.code
-    return {"code": code, "output": output.getvalue()}
-
-commands = json.loads(sys.argv[1])
-results = {}
-for name, entry, argv in commands[:-1]:
-    results[name] = run(entry, argv)
-import grpc  # a server already on the port, bound as gRPC binds by default (port reuse on)
-holder = grpc.server(futures.ThreadPoolExecutor(max_workers=1))
-port = holder.add_insecure_port("127.0.0.1:0")
-holder.start()
-name, entry, argv = commands[-1]
-results[name] = run(entry, [*argv, f"--port={port}"])
-results[name]["port"] = port
-holder.stop(None)
-print(json.dumps(results))
-"""
-
-
 def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
     listed = sidecar("listed", "[6, 13]")
     unknown_key = sidecar("unknown_key", '{"enable": true, "knn": 3}')
@@ -110,13 +59,8 @@ def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
         ("layers the model lacks", "lerobot.scripts.lerobot_eval:main",  # known once the policy is built
          ["lerobot-eval", "--env.type=aloha", f"--policy.path={tiny_checkpoints['pi0']}", "--policy.sdn.enable=true",
           "--policy.sdn.method=acg", "--policy.sdn.acg.layers=[1,40]"]),
-        ("port in use", "lerobot_sdn.serving.policy_server:cli",
-         ["lerobot-sdn-policy-server", "--host=127.0.0.1", "--sdn.enable=true"]),
     ]
-    done = subprocess.run([sys.executable, "-c", DRIVER, json.dumps(commands)], env=ENV, cwd=tmp_path,
-                          capture_output=True, text=True, timeout=400)
-    assert done.returncode == 0, done.stderr[-4000:]
-    results = json.loads(done.stdout.strip().splitlines()[-1])
+    results = run_commands(commands, tmp_path, timeout=400)
     expected = {
         "lerobot-eval": (SDN_CONFIG_NAME, str(listed / SDN_CONFIG_NAME), "JSON list"),
         "lerobot-train": ("sdn.ignore_action_dims", "[99]", "[-14, 13]"),
@@ -124,8 +68,6 @@ def test_every_other_command(tiny_checkpoints, sidecar, tmp_path):
         "lerobot-sdn-rollout": ("sdn.method", "'cfg'", "add --policy.sdn.enable=true"),
         "lerobot-sdn-policy-server": ("sdn.knn_k", "[1, 3]", "got 9"),
         "layers the model lacks": ("sdn.acg.layers", "2 layers (0..1)", "got [1, 40]", "--policy.sdn.acg.layers"),
-        "port in use": ("port", f"127.0.0.1:{results['port in use'].get('port')}", "in use",
-                        "another --port"),
     }
     for name, words in expected.items():
         assert results[name]["code"] == 1, (name, results[name]["output"][-3000:])
