@@ -61,10 +61,9 @@ def load_sdn_config(path: Path | None, cli_overrides: list[str]) -> SDNConfig:
         _check_settings_file(path)
     source = None if path is None else _layered(path)
     try:
-        if path is None:
-            return draccus.parse(SDNConfig, args=args, exit_on_error=False)
-        with draccus.config_type("json"):
-            return draccus.parse(SDNConfig, str(path), args=args, exit_on_error=False)
+        # draccus reads the file by its extension, and the flags' values as YAML, as lerobot's own flags, with
+        # or without a file (under config_type("json") ``--sdn.masking.phrases=[cube]`` would be no list)
+        return draccus.parse(SDNConfig, None if path is None else str(path), args=args, exit_on_error=False)
     except argparse.ArgumentError as error:  # a flag's value that is not one of the field's choices
         field = f"sdn.{(error.argument_name or '').lstrip('-')}"
         raise SDNConfigError(field, error.message, "choose one of them", source) from None

@@ -29,7 +29,8 @@ def vector_env(cameras, labels=()):
 
 
 def features(**cameras):
-    inputs = {f"observation.images.{name}": PolicyFeature(FeatureType.VISUAL, shape) for name, shape in cameras.items()}
+    inputs = {f"observation.images.{name}": PolicyFeature(FeatureType.VISUAL, shape)
+              for name, shape in cameras.items()}
     return {"input_features": {**inputs, "observation.state": PolicyFeature(FeatureType.STATE, (14,))},
             "output_features": {"action": PolicyFeature(FeatureType.ACTION, (14,))}}
 
@@ -38,9 +39,13 @@ def preprocessor(*steps):
     return SimpleNamespace(steps=list(steps))
 
 
+def rename(rename_map):
+    return RenameObservationsProcessorStep(rename_map=rename_map)
+
+
 def test_the_shapes_are_named_as_the_policy_preprocessor_sees_them():
     env = vector_env({"top": camera(480, 640), "left": camera(240, 320)}, labels=["top"])
-    renamed = preprocessor(RenameObservationsProcessorStep(rename_map={"observation.images.left": "observation.images.cam"}))
+    renamed = preprocessor(rename({"observation.images.left": "observation.images.cam"}))
     assert observation_shapes(env, renamed) == {"observation.images.top": (3, 480, 640),
                                                 "observation.images.cam": (3, 240, 320),
                                                 "observation.sdn_segmentation.top": (1, 480, 640)}
@@ -61,11 +66,12 @@ def test_a_diffusion_policy_refuses_another_camera_size_naming_the_flags_to_pass
 def test_the_rename_map_decides_which_camera_a_policy_feature_is():
     policy = DiffusionConfig(**features(cam=(3, 96, 128)))
     env = vector_env({"top": camera(480, 640), "wrist": camera(96, 128)})
-    renamed = preprocessor(RenameObservationsProcessorStep(rename_map={"observation.images.wrist": "observation.images.cam"}))
+    renamed = preprocessor(rename({"observation.images.wrist": "observation.images.cam"}))
     check_env_inputs({"aloha": {0: env}}, policy, renamed)
     with pytest.raises(SDNConfigError, match="^observation.images.cam: the env renders 3x480x640"):
-        swapped = {"observation.images.top": "observation.images.cam", "observation.images.wrist": "observation.images.x"}
-        check_env_inputs({"aloha": {0: env}}, policy, preprocessor(RenameObservationsProcessorStep(rename_map=swapped)))
+        swapped = rename({"observation.images.top": "observation.images.cam",
+                          "observation.images.wrist": "observation.images.x"})
+        check_env_inputs({"aloha": {0: env}}, policy, preprocessor(swapped))
 
 
 @pytest.mark.parametrize("policy", [

@@ -142,3 +142,12 @@ def test_a_settings_default_given_explicitly_is_not_refused():
     config = load_sdn_config(None, ["--sdn.energy_weight=0.05", "--sdn.masking.source=simulator",
                                     "--sdn.masking.phrases=[]", "--sdn.record_candidates=false"])
     assert math.isclose(config.energy_weight, 0.05) and config.masking.phrases == []
+
+
+def test_flags_read_the_same_with_or_without_a_sidecar(tmp_path):
+    """Their values are YAML either way (as lerobot's own flags): ``[carrot,plate]`` is a list of two."""
+    path = tmp_path / SDN_CONFIG_NAME
+    path.write_text('{"num_samples": 8}')
+    flags = ["--sdn.masking.phrases=[carrot,plate]", "--sdn.ignore_action_dims=[6,13]"]
+    for config in (load_sdn_config(None, flags), load_sdn_config(path, flags)):
+        assert (config.masking.phrases, config.ignore_action_dims) == (["carrot", "plate"], [6, 13])

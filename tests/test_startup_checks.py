@@ -52,7 +52,8 @@ def probes(root: Path, port: int) -> dict[str, tuple[str, list[str], str]]:
     """name -> (entry point, argv, the last line it must end with)."""
     a_file = root / "a_file"
     a_file.write_text("not a folder")
-    infinite = checkpoint_with_settings(root / "infinite", '{"enable": true, "method": "pcd", "pcd": {"alpha": Infinity}}')
+    infinite = checkpoint_with_settings(root / "infinite",
+                                        '{"enable": true, "method": "pcd", "pcd": {"alpha": Infinity}}')
     null = checkpoint_with_settings(root / "null", '{"num_samples": null}')
     camera = ("error: observation.images.top: the env renders 3x480x640 images, and this diffusion checkpoint takes "
               "3x240x320 and does not resize them (it would see another part of the scene, or fail); pass "
@@ -60,69 +61,69 @@ def probes(root: Path, port: int) -> dict[str, tuple[str, list[str], str]]:
               "--env.type=aloha_fast), or evaluate a checkpoint trained at 480x640")
     in_use = ("the port is in use on 127.0.0.1 (another policy server?); stop the process that holds it, or choose "
               "another --port")
+    null_line = ("error: sdn.num_samples: must be an int, got null; set --policy.sdn.num_samples to an int, or leave "
+                 "it out for the default 12")
     return {
         "1 camera size, SDN off": (EVAL, lerobot_eval(root / "1a"), camera),
         "1 camera size, SDN on": (EVAL, lerobot_eval(root / "1b", *SDN4, "--policy.sdn.corruption=state"), camera),
-        "2 nan flag": (EVAL, lerobot_eval(root / "2a", "--policy.sdn.enable=true", "--policy.sdn.energy_weight=nan"),
-                       f"error: sdn.energy_weight: must be a finite number, got nan; set --policy.sdn.energy_weight to "
-                       f"a finite number {READ}"),
+        "2 nan flag": (
+            EVAL, lerobot_eval(root / "2a", "--policy.sdn.enable=true", "--policy.sdn.energy_weight=nan"),
+            ("error: sdn.energy_weight: must be a finite number, got nan; set --policy.sdn.energy_weight to a "
+             f"finite number {READ}")),
         "2 inf in sdn_config.json": (
             EVAL, lerobot_eval(root / "2b", policy=infinite),
-            "error: sdn.pcd.alpha: must be a finite number, got inf; set --policy.sdn.pcd.alpha to a finite number "
-            f"(settings read from {infinite / SDN_CONFIG_NAME} and the command line)"),
+            ("error: sdn.pcd.alpha: must be a finite number, got inf; set --policy.sdn.pcd.alpha to a finite number "
+             f"(settings read from {infinite / SDN_CONFIG_NAME} and the command line)")),
         "3 localhost while 127.0.0.1 is served": (
             SERVER, ["lerobot-sdn-policy-server", "--host=localhost", f"--port={port}"],
             f"error: port: cannot bind the policy server to localhost:{port}: {in_use}"),
         "3 127.0.0.1 while it is served": (
             SERVER, ["lerobot-sdn-policy-server", "--host=127.0.0.1", f"--port={port}", "--sdn.enable=true"],
             f"error: port: cannot bind the policy server to 127.0.0.1:{port}: {in_use}"),
-        "4 null flag": (EVAL, lerobot_eval(root / "4a", "--policy.sdn.num_samples=null"),
-                        "error: sdn.num_samples: must be an int, got null; set --policy.sdn.num_samples to an int, or "
-                        f"leave it out for the default 12 {READ}"),
+        "4 null flag": (EVAL, lerobot_eval(root / "4a", "--policy.sdn.num_samples=null"), f"{null_line} {READ}"),
         "4 null in sdn_config.json": (
             EVAL, lerobot_eval(root / "4b", policy=null),
-            "error: sdn.num_samples: must be an int, got null; set --policy.sdn.num_samples to an int, or leave it "
-            f"out for the default 12 (settings read from {null / SDN_CONFIG_NAME} and the command line)"),
+            f"{null_line} (settings read from {null / SDN_CONFIG_NAME} and the command line)"),
         "5 simulator masks without labels": (
             EVAL, lerobot_eval(root / "5a", *AT_ITS_SIZE, *SDN4, "--policy.sdn.masking.source=simulator"),
-            "error: sdn.masking.source: 'simulator' reads the segmentation render that the env publishes beside "
-            "each camera (sdn_segmentation.<camera>), and this env publishes none for ['top']; use an env that "
-            "renders it (--env.type=aloha_fast_sdn or aloha_sdn), or take the masks from "
-            "--policy.sdn.masking.source=grounded_sam2|observation"),
+            ("error: sdn.masking.source: 'simulator' reads the segmentation render that the env publishes beside "
+             "each camera (sdn_segmentation.<camera>), and this env publishes none for ['top']; use an env that "
+             "renders it (--env.type=aloha_fast_sdn or aloha_sdn), or take the masks from "
+             "--policy.sdn.masking.source=grounded_sam2|observation")),
         "5 debug_dir under a file": (
             EVAL, lerobot_eval(root / "5b", *AT_ITS_SIZE, *SDN4, "--policy.sdn.masking.source=simulator",
                                f"--policy.sdn.masking.debug_dir={a_file / 'views'}", env="aloha_fast_sdn"),
-            f"error: sdn.masking.debug_dir: cannot write into {a_file / 'views'} (NotADirectoryError: Not a "
-            "directory); name a writable folder with --policy.sdn.masking.debug_dir, or leave it out"),
+            (f"error: sdn.masking.debug_dir: cannot write into {a_file / 'views'} (NotADirectoryError: Not a "
+             "directory); name a writable folder with --policy.sdn.masking.debug_dir, or leave it out")),
         "5 record_candidates into a file": (
             EVAL, lerobot_eval(a_file / "out", *AT_ITS_SIZE, *SDN4, "--policy.sdn.corruption=state",
                                "--policy.sdn.record_candidates=true"),
-            f"error: sdn.record_candidates: cannot write {a_file / 'out' / 'sdn_candidates.jsonl'} "
-            "(NotADirectoryError: Not a directory); choose a writable --output_dir, or drop "
-            "--policy.sdn.record_candidates"),
+            (f"error: sdn.record_candidates: cannot write {a_file / 'out' / 'sdn_candidates.jsonl'} "
+             "(NotADirectoryError: Not a directory); choose a writable --output_dir, or drop "
+             "--policy.sdn.record_candidates")),
         "6 server hints name its own flags": (
             SERVER, ["lerobot-sdn-policy-server", f"--port={port}", "--sdn.num_samples=4", "--sdn.knn_k=9"],
-            "error: sdn.knn_k: must be in [1, num_samples - 1] = [1, 3], got 9; lower --sdn.knn_k or raise "
-            "--sdn.num_samples"),
+            ("error: sdn.knn_k: must be in [1, num_samples - 1] = [1, 3], got 9; lower --sdn.knn_k or raise "
+             "--sdn.num_samples")),
         "6 server flag nan": (
             SERVER, ["lerobot-sdn-policy-server", f"--port={port}", "--inference_latency=nan"],
             "error: inference_latency: must be a finite number, got nan; set --inference_latency to a finite number"),
         "7 phrases with simulator masks": (
             EVAL, lerobot_eval(root / "7a", "--policy.sdn.enable=true", "--policy.sdn.masking.source=simulator",
                                '--policy.sdn.masking.phrases=["cube"]'),
-            'error: sdn.masking.phrases: is set to ["cube"] but only applies with sdn.masking.source=grounded_sam2, '
-            "and here source='simulator', so it would be ignored; add --policy.sdn.masking.source=grounded_sam2 or "
-            f"drop --policy.sdn.masking.phrases {READ}"),
+            ('error: sdn.masking.phrases: is set to ["cube"] but only applies with sdn.masking.source=grounded_sam2, '
+             "and here source='simulator', so it would be ignored; add --policy.sdn.masking.source=grounded_sam2 or "
+             f"drop --policy.sdn.masking.phrases {READ}")),
         "7 record_candidates without enable": (
             EVAL, lerobot_eval(root / "7b", "--policy.sdn.record_candidates=true"),
-            "error: sdn.record_candidates: is set to true but only applies with sdn.enable=true, and here "
-            "enable=false, so it would be ignored; add --policy.sdn.enable=true or drop "
-            f"--policy.sdn.record_candidates {READ}"),
+            ("error: sdn.record_candidates: is set to true but only applies with sdn.enable=true, and here "
+             "enable=false, so it would be ignored; add --policy.sdn.enable=true or drop "
+             f"--policy.sdn.record_candidates {READ}")),
         "8 act with sdn": (
             EVAL, ["lerobot-eval", "--env.type=aloha", "--policy.type=act", "--policy.sdn.enable=true",
                    f"--output_dir={root / '8'}"],
-            "error: sdn: policy type 'act' has no SDN settings (given --policy.sdn.* flags); SDN runs with "
-            "diffusion, groot, pi0, pi05, smolvla, xvla; drop the --policy.sdn.* flags"),
+            ("error: sdn: policy type 'act' has no SDN settings (given --policy.sdn.* flags); SDN runs with "
+             "diffusion, groot, pi0, pi05, smolvla, xvla; drop the --policy.sdn.* flags")),
     }
 
 
@@ -159,7 +160,7 @@ NAMES = [
 
 @pytest.mark.parametrize("name", NAMES)
 def test_the_probe_ends_with_one_line_before_anything_runs(results, name):
-    entry, argv, expected = results["table"][name]
+    _, argv, expected = results["table"][name]
     ran = results["outcome"][name]
     output = ran["output"]
     assert ran["code"] == 1 and last_line(output) == expected, output[-3000:]

@@ -271,7 +271,8 @@ CAMERA_KEY = "observation.images.top"
 
 def checkpoint_camera(checkpoint: Path) -> tuple[int, int]:
     """``(height, width)`` of the camera a checkpoint was trained on (its ``config.json`` input features): the
-    policy runs on any size without a word, so the evaluation must render exactly this one."""
+    evaluation renders exactly this one (lerobot-eval refuses another for Diffusion Policy, see
+    :mod:`lerobot_sdn.run_inputs`)."""
     features = json.loads((Path(checkpoint) / "config.json").read_text())["input_features"]
     if CAMERA_KEY not in features:
         raise ValueError(f"{checkpoint}/config.json: no {CAMERA_KEY} input; the closed-loop runs use that camera")

@@ -23,7 +23,7 @@ from lerobot.utils.process import ProcessSignalHandler
 from lerobot.utils.utils import init_logging
 from lerobot.utils.visualization_utils import init_visualization, shutdown_visualization
 
-from lerobot_sdn.errors import reports_config_errors
+from lerobot_sdn.errors import SDNConfigError, reports_config_errors
 from lerobot_sdn.recording.recorder import record_sdn_steps
 
 logger = logging.getLogger("lerobot_sdn")
@@ -33,13 +33,20 @@ RECORDING_STRATEGIES = (EpisodicStrategyConfig, SentryStrategyConfig)
 
 
 def check_recordable(cfg: RolloutConfig) -> None:
-    """Refuse, before any hardware is touched, a run whose SDN steps could not be tied to dataset frames."""
+    """Refuse, before any hardware is touched, a run whose SDN steps could not be tied to dataset frames, and
+    ``record_candidates``, which only lerobot-eval reads."""
     if not isinstance(cfg.strategy, RECORDING_STRATEGIES):
-        raise ValueError(f"--strategy.type={cfg.strategy.type}: SDN steps are recorded with the episodic or "
-                         "sentry strategy, which record every executed frame")
+        raise SDNConfigError("strategy.type", f"--strategy.type={cfg.strategy.type} records no frame index that "
+                             "SDN steps could be tied to", "record with --strategy.type=episodic or sentry, which "
+                             "record every executed frame")
     sdn = getattr(cfg.policy, "sdn", None)
     if sdn is None or not sdn.enable:
-        raise ValueError("SDN steps are recorded only when SDN runs: add --policy.sdn.enable=true")
+        raise SDNConfigError("sdn.enable", "SDN steps are recorded only when SDN runs",
+                             "add --policy.sdn.enable=true")
+    if sdn.record_candidates:
+        raise SDNConfigError("sdn.record_candidates", "only lerobot-eval writes sdn_candidates.jsonl; this command "
+                             "records every step in <dataset root>/sdn/steps.jsonl",
+                             "drop --policy.sdn.record_candidates")
 
 
 @parser.wrap()

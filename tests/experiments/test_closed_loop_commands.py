@@ -115,8 +115,8 @@ def test_diffusion_recipe_is_plain_lerobot_train_flags():
 
 
 def test_evaluation_camera_is_the_checkpoints(tmp_path):
-    """lerobot-eval runs a policy on any camera size without a word (a 120x160 render of the 240x320 policy ran
-    to the end), so the runner takes the size from the checkpoint and refuses another."""
+    """The runner renders the checkpoint's camera size (a 120x160 render of the 240x320 policy once ran to the end;
+    lerobot-eval now refuses it, see tests/test_startup_checks.py) and refuses a checkpoint without that camera."""
     import json
     import subprocess
     import sys

@@ -59,8 +59,10 @@ def test_inserted_right_after_the_batch_step_and_runs():
 
 
 def test_masking_overrides_policy_cadence_and_device():
+    # masking.device is the detector's and tracker's (the simulator's masks need none); they load on first use
     pipeline = insert_masking_step(
-        make_preprocessor(), _simulator_sdn(replan_every=2, device="meta"), replan_every=5, device="cpu"
+        make_preprocessor(), sdn_with_masking(MaskingConfig(replan_every=2, device="meta")), replan_every=5,
+        device="cpu"
     )
     assert pipeline.masking_step.replan_every == 2 and pipeline.masking_step.device == "meta"
 

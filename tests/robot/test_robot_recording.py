@@ -9,6 +9,7 @@ from lerobot.datasets import LeRobotDataset
 from lerobot.rollout import BaseStrategyConfig, EpisodicStrategyConfig
 
 from lerobot_sdn.config import SDNConfig
+from lerobot_sdn.errors import SDNConfigError
 from lerobot_sdn.recording import STEPS_FILE, DatasetStepRecorder, load_sdn_steps, step_record
 from lerobot_sdn.recording.rollout import check_recordable
 from lerobot_sdn.recording.steps import record_line
@@ -57,13 +58,16 @@ def test_loading_keeps_the_last_attempt_of_each_saved_episode(tmp_path):
     assert kept == [(0, 0, 0.0), (0, 5, 1.0), (1, 0, 5.0), (1, 5, 6.0), (1, 10, 7.0)]
 
 
-@pytest.mark.parametrize("strategy,sdn,message", [
-    (BaseStrategyConfig(), SDNConfig(enable=True), "--strategy.type=base"),
-    (EpisodicStrategyConfig(), SDNConfig(), "--policy.sdn.enable=true"),
+@pytest.mark.parametrize("strategy,sdn,field,message", [
+    (BaseStrategyConfig(), SDNConfig(enable=True), "strategy.type", "--strategy.type=base"),
+    (EpisodicStrategyConfig(), SDNConfig(), "sdn.enable", "--policy.sdn.enable=true"),
+    (EpisodicStrategyConfig(), SDNConfig(enable=True, record_candidates=True), "sdn.record_candidates",
+     "only lerobot-eval"),
 ])
-def test_the_recording_rollout_refuses_runs_it_cannot_tie_to_frames(strategy, sdn, message):
-    with pytest.raises(ValueError, match=message):
+def test_the_recording_rollout_refuses_runs_it_cannot_tie_to_frames(strategy, sdn, field, message):
+    with pytest.raises(SDNConfigError, match=message) as caught:
         check_recordable(SimpleNamespace(strategy=strategy, policy=SimpleNamespace(sdn=sdn)))
+    assert caught.value.field == field
 
 
 def test_the_recorder_reads_episode_attempt_and_frame_from_the_dataset_being_recorded(tmp_path):

@@ -49,7 +49,8 @@ def test_invalid_settings_for_a_clients_checkpoint_abort_that_call(tiny_checkpoi
     code, details = context.aborted
     assert code == grpc.StatusCode.INVALID_ARGUMENT
     # the fix names the server's own flags, not lerobot's --policy.sdn.*
-    assert details == "sdn.knn_k: must be in [1, num_samples - 1] = [1, 3], got 6; lower --sdn.knn_k or raise --sdn.num_samples"
+    assert details == ("sdn.knn_k: must be in [1, num_samples - 1] = [1, 3], got 6; lower --sdn.knn_k or raise "
+                       "--sdn.num_samples")
     assert server.policy is None  # nothing was loaded for this client
 
 
@@ -62,13 +63,13 @@ def test_a_client_asking_for_another_policy_type_than_its_checkpoints_is_refused
 
     server = server_module.SDNPolicyServer(PolicyServerConfig(), ["--sdn.enable=true", "--sdn.corruption=state"])
     checkpoint = tiny_checkpoints["pi0"]
+    request = SimpleNamespace(data=pickle.dumps(RemotePolicyConfig("pi05", str(checkpoint), {}, 5)))
     context = RecordingContext()
     with pytest.raises(Aborted):
-        server.SendPolicyInstructions(SimpleNamespace(data=pickle.dumps(RemotePolicyConfig("pi05", str(checkpoint), {}, 5))),
-                                      context)
-    assert context.aborted == (grpc.StatusCode.INVALID_ARGUMENT,
-                               f"policy_type: the client asks for 'pi05', but {checkpoint} is a 'pi0' checkpoint; "
-                               "start the robot client with --policy_type=pi0")
+        server.SendPolicyInstructions(request, context)
+    line = (f"policy_type: the client asks for 'pi05', but {checkpoint} is a 'pi0' checkpoint; start the robot "
+            "client with --policy_type=pi0")
+    assert context.aborted == (grpc.StatusCode.INVALID_ARGUMENT, line)
     assert server.policy is None
 
 
@@ -80,7 +81,8 @@ def test_the_table_holds_every_float_flag_of_the_server(tmp_path, monkeypatch):
     from lerobot.async_inference.configs import PolicyServerConfig
 
     hints = typing.get_type_hints(PolicyServerConfig)
-    assert sorted(SERVER_FLOATS) == sorted(f.name for f in dataclasses.fields(PolicyServerConfig) if hints[f.name] is float)
+    floats = [field.name for field in dataclasses.fields(PolicyServerConfig) if hints[field.name] is float]
+    assert sorted(SERVER_FLOATS) == sorted(floats)
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
@@ -90,7 +92,8 @@ def test_the_servers_float_flags_refuse_nan_and_inf(name, value, tmp_path, monke
     server_module = importlib.import_module("lerobot_sdn.serving.policy_server")
     with pytest.raises(SDNConfigError) as caught:
         server_module.parse_server_flags([f"--{name}={value}"])
-    assert caught.value.line() == f"{name}: must be a finite number, got {float(value)}; set --{name} to a finite number"
+    assert caught.value.line() == (f"{name}: must be a finite number, got {float(value)}; set --{name} to a finite "
+                                   "number")
 
 
 @pytest.mark.parametrize(("flag", "line"), [
