@@ -16,6 +16,7 @@ from lerobot_sdn.core.baselines.config import (
 from lerobot_sdn.core.capabilities import Capabilities, refusal
 from lerobot_sdn.core.corruption import CORRUPTIONS, combined, corruption_parts
 from lerobot_sdn.core.methods import METHODS, Method, Observations
+from lerobot_sdn.core.setting_checks import check_field_values, refuse_unused
 from lerobot_sdn.masking.config import MaskingConfig
 from lerobot_sdn.plumbing.errors import SDNConfigError
 
@@ -143,6 +144,7 @@ class SDNConfig:
             if value not in allowed:
                 fail(name, f"{value!r} is not one of {allowed}", f"set --policy.sdn.{name} to one of them")
 
+        check_field_values(self, "sdn.")
         for name, allowed in (("stages", STAGES), ("score", SCORES), ("method", tuple(METHODS))):
             choose(name, allowed)
         try:
@@ -151,6 +153,9 @@ class SDNConfig:
             fail("corruption", str(error), "set --policy.sdn.corruption to one of them (or mask+text, ...)")
         for name in ("cfg", "wng", "acg", "pcd"):
             getattr(self, name).check(f"sdn.{name}")
+            if self.method != name:
+                refuse_unused(getattr(self, name), f"sdn.{name}.", None, f"sdn.method={name}",
+                              f"method={self.method!r}")
         at_least("num_samples", 1, "raise --policy.sdn.num_samples")
         self.registered_method.check(self)
         at_least("mask_pad_px", 0, "set --policy.sdn.mask_pad_px=0 or more")
@@ -159,6 +164,13 @@ class SDNConfig:
         at_least("adaptive_patience", 1, "set --policy.sdn.adaptive_patience=1 or more")
         for name in ("grounding_horizon", "smoothness_horizon"):
             at_least(name, 1, f"set --policy.sdn.{name} to a number of steps, or leave it out for the default")
+        if self.score == "paper":
+            refuse_unused(self, "sdn.", ["energy_weight"], "sdn.score=official", "score='paper'")
+        if not self.enable:
+            refuse_unused(self, "sdn.", ["record_candidates"], "sdn.enable=true", "enable=false")
+        if self.masking.source == "observation":  # the caller's masks are final
+            refuse_unused(self, "sdn.", ["mask_pad_px"], "sdn.masking.source=grounded_sam2|simulator",
+                          "masking.source='observation'")
         self._check_adaptive(fail)
 
     def check_for_policy(self, chunk_size: int, n_action_steps: int, action_dim: int | None) -> None:
@@ -189,6 +201,8 @@ class SDNConfig:
 
     def _check_adaptive(self, fail: Callable[[str, str, str], None]) -> None:
         if not self.adaptive:
+            refuse_unused(self, "sdn.", ["adaptive_round", "adaptive_patience"], "sdn.adaptive=true",
+                          "adaptive=false")
             return
         if not self.registered_method.adaptive:
             adaptive = [name for name, method in METHODS.items() if method.adaptive]

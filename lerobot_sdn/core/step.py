@@ -120,7 +120,8 @@ class SDNStep:
         letters = {"grounding": "R", "smoothness": "S", "density": "D"}
         for name in records[0].computed_scores:
             picked = [getattr(r, name)[r.chosen] for r in records]
-            parts.append(f"{name} {letters[name]}={[None if v is None else round(v, 4) for v in picked]}")
+            shown = ", ".join("-" if v is None else str(round(v, 4)) for v in picked)  # -: skipped for this env
+            parts.append(f"{name} {letters[name]}=[{shown}]")
         parts.append(f"{self.seconds * 1000:.0f} ms")
         return " | ".join(parts)
 

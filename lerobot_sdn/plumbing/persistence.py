@@ -21,8 +21,7 @@ from huggingface_hub import hf_hub_download
 from huggingface_hub.errors import EntryNotFoundError, LocalEntryNotFoundError
 
 from lerobot_sdn.core.config import SDNConfig
-from lerobot_sdn.plumbing import integration
-from lerobot_sdn.plumbing.errors import SETTINGS_HELP, SDNConfigError, find_config_error
+from lerobot_sdn.plumbing.errors import SETTINGS_HELP, SDNConfigError, find_config_error, no_sdn_settings
 
 SDN_CONFIG_NAME = "sdn_config.json"
 SDN_FLAG_PREFIX = "--sdn."
@@ -62,10 +61,9 @@ def load_sdn_config(path: Path | None, cli_overrides: list[str]) -> SDNConfig:
         _check_settings_file(path)
     source = None if path is None else _layered(path)
     try:
-        if path is None:
-            return draccus.parse(SDNConfig, args=args, exit_on_error=False)
-        with draccus.config_type("json"):
-            return draccus.parse(SDNConfig, str(path), args=args, exit_on_error=False)
+        # draccus reads the file by its extension, and the flags' values as YAML, as lerobot's own flags, with
+        # or without a file (under config_type("json") ``--sdn.masking.phrases=[cube]`` would be no list)
+        return draccus.parse(SDNConfig, None if path is None else str(path), args=args, exit_on_error=False)
     except argparse.ArgumentError as error:  # a flag's value that is not one of the field's choices
         field = f"sdn.{(error.argument_name or '').lstrip('-')}"
         raise SDNConfigError(field, error.message, "choose one of them", source) from None
@@ -129,10 +127,7 @@ def with_sidecar(from_pretrained: Callable) -> Callable:
         config = from_pretrained(cls, pretrained_name_or_path, cli_overrides=others, **kwargs)
         if not isinstance(getattr(config, "sdn", None), SDNConfig):
             if sdn_flags:
-                raise SDNConfigError("sdn",
-                                     f"policy type {config.type!r} has no SDN settings (given {sdn_flags})",
-                                     f"SDN runs with {', '.join(integration.sdn_policy_types())}; drop the "
-                                     "--policy.sdn.* flags")
+                raise no_sdn_settings(config.type, str(sdn_flags))
             return config
         sidecar = find_sdn_config(pretrained_name_or_path, **_hub_kwargs(kwargs))
         config.sdn = load_sdn_config(sidecar, sdn_flags)

@@ -38,3 +38,6 @@ def test_the_log_line_shows_only_the_scores_the_step_computed():
     assert both.summary() == "SDN picked [1, 1] of 3 | grounding R=[2.0, 2.0] | smoothness S=[0.25, 0.25] | 250 ms"
     density = step(nan, nan, density=torch.tensor([[-1.0, -0.5, -2.0]] * 2), adaptive_limit=8)
     assert density.summary() == "SDN picked [1, 1] of 3 (adaptive, at most 8) | density D=[-0.5, -0.5] | 250 ms"
+    # the second environment's object was missing: its grounding was skipped, the first's was computed
+    skipped = step(torch.tensor([[0.1, 0.4123456, 0.0], [NAN, NAN, NAN]]), torch.tensor([[NAN, 0.3, NAN]] * 2))
+    assert skipped.summary() == "SDN picked [1, 1] of 3 | grounding R=[0.4123, -] | smoothness S=[0.3, 0.3] | 250 ms"

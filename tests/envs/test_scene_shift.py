@@ -16,9 +16,9 @@ from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
 from lerobot_sdn.envs.configs import AlohaFastEnv
 from lerobot_sdn.envs.scene_shift import LIGHTING_LEVELS, TABLE_LEVELS, SceneShift, turned_and_lowered
 from lerobot_sdn.envs.scripted_expert import joint_trajectory
-from lerobot_sdn.plumbing.errors import SDNConfigError
 from lerobot_sdn.masking.keys import ROBOT_LABEL, SEGMENTATION_FIELD
 from lerobot_sdn.masking.simulator.labels import AlohaFastSdnEnv, make_segmented_aloha
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 SIZE = {"observation_height": 96, "observation_width": 128}
 SHIFTS = [{"light_shift": level} for level in LIGHTING_LEVELS] + [{"table_shift": level} for level in TABLE_LEVELS]

@@ -1,6 +1,7 @@
 import pytest
 
 from lerobot_sdn.masking.config import MaskingConfig
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 
 def test_defaults_are_valid():
@@ -45,8 +46,11 @@ def test_objects_name_roles_and_default_to_the_target():
         MaskingConfig(source="simulator", objects=["blue"])
 
 
-def test_simulator_source_needs_no_checkpoints():
-    MaskingConfig(source="simulator", detector="", tracker="")
+def test_simulator_source_needs_no_checkpoints_and_refuses_the_detectors_settings():
+    MaskingConfig(source="simulator")  # the default checkpoints are never loaded (see test_masking_startup)
+    with pytest.raises(SDNConfigError, match=r"^sdn\.masking\.detector: is set to \"\" but only applies with "
+                       r"sdn\.masking\.source=grounded_sam2, and here source='simulator'"):
+        MaskingConfig(source="simulator", detector="", tracker="")
 
 
 def test_importing_masking_loads_no_model_code():
