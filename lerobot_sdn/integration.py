@@ -19,6 +19,8 @@ env and robot types, ``ProcessorStepRegistry`` for the masking step) and is not 
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -59,8 +61,9 @@ class Patch:
     already imported (modules imported later take the wrapper from the target's module)."""
 
     only_if_loaded: bool = False
-    """Patch only where the target's module is already imported (a command's own module, which is costly
-    to import): lerobot's console scripts import their module before they load plugins."""
+    """Never import the target's module for the patch (a command's own module, which is costly to import):
+    patch it where it is imported already (lerobot's console scripts import their module before they load
+    plugins), else when it is imported later (:class:`_PatchOnImport`)."""
 
     @property
     def module(self) -> str:
@@ -156,6 +159,11 @@ def _holder_modules(name: str) -> list[ModuleType]:
     return modules
 
 
+def original(obj: Any) -> Any:
+    """lerobot's own object behind one of the plugin's replacements (``obj`` itself when it is none)."""
+    return getattr(_function(obj), MARKER, obj)
+
+
 def _resolve(reference: str) -> Callable:
     module, name = reference.split(":")
     return getattr(importlib.import_module(module), name)
@@ -224,17 +232,75 @@ def _install(patch: Patch, module: ModuleType) -> None:
             setattr(held_by, name, replacement)
 
 
+class _PatchOnImport(importlib.abc.MetaPathFinder):
+    """Applies the ``only_if_loaded`` patches of a module that is first imported after the plugin, right after
+    the module's own code ran: a caller that imports ``lerobot_sdn`` and then ``lerobot.scripts.lerobot_eval``
+    (a Python script, a shard of ``lerobot-sdn-compare``) gets the same lerobot-eval as its console script."""
+
+    def __init__(self) -> None:
+        self.pending: dict[str, list[Patch]] = {}
+        """Module name -> the patches to apply once it is imported."""
+        self._finding: set[str] = set()
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname not in self.pending or fullname in self._finding:
+            return None
+        self._finding.add(fullname)  # the other finders locate the module
+        try:
+            spec = importlib.util.find_spec(fullname)
+        finally:
+            self._finding.discard(fullname)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _PatchingLoader(spec.loader, self.pending.pop(fullname))
+        return spec
+
+    def wait_for(self, patch: Patch) -> None:
+        """Apply ``patch`` when its module is imported."""
+        waiting = self.pending.setdefault(patch.module, [])
+        if patch not in waiting:
+            waiting.append(patch)
+        if self not in sys.meta_path:
+            sys.meta_path.insert(0, self)
+
+    def forget(self, patch: Patch) -> None:
+        waiting = self.pending.get(patch.module, [])
+        if patch in waiting:
+            waiting.remove(patch)
+        if not waiting:
+            self.pending.pop(patch.module, None)
+
+
+class _PatchingLoader(importlib.abc.Loader):
+    def __init__(self, loader: importlib.abc.Loader, patches: list[Patch]) -> None:
+        self.loader = loader
+        self.patches = patches
+
+    def create_module(self, spec: Any) -> ModuleType | None:
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module: ModuleType) -> None:
+        self.loader.exec_module(module)
+        for patch in self.patches:
+            _install(patch, module)
+
+
+_on_import = _PatchOnImport()
+
+
 def install(only: Iterable[str] | None = None, *, import_targets: bool = False) -> list[str]:
     """Apply the patches (those whose target is in ``only``, or all) and retake the registry slots;
-    idempotent. ``import_targets`` imports the modules of ``only_if_loaded`` patches first. Returns the
-    patched targets."""
+    idempotent. ``import_targets`` imports the modules of ``only_if_loaded`` patches first; otherwise those
+    not imported yet are patched when they are. Returns the patched targets."""
     check_lerobot_version()
     chosen = [p for p in PATCHES if only is None or p.target in set(only)]
     installed = []
     for patch in chosen:
         if import_targets or not patch.only_if_loaded:
             importlib.import_module(patch.module)
-        for module in _holder_modules(patch.module):
+        modules = _holder_modules(patch.module)
+        if not modules:
+            _on_import.wait_for(patch)
+        for module in modules:
             _install(patch, module)
             installed.append(patch.target)
     for policy_type, (_, plugin_class) in _slots.items():
@@ -248,6 +314,7 @@ def uninstall(only: Iterable[str] | None = None) -> None:
     classes only)."""
     chosen = [p for p in PATCHES if only is None or p.target in set(only)]
     for patch in chosen:
+        _on_import.forget(patch)
         name = patch.path[-1]
         owners = [_owner(module, patch) for module in _holder_modules(patch.module)]
         owners += [module for holder in patch.holders for module in _holder_modules(holder)]
@@ -291,7 +358,8 @@ def markdown_table() -> str:
     for patch in (*PATCHES, REGISTRY_SLOTS):
         holders = ", ".join(f"`{holder}`" for holder in patch.holders)
         where = f" (and where {holders} hold it)" if holders else ""
-        loaded = " (only where the command's module is loaded)" if patch.only_if_loaded else ""
+        loaded = " (when the command's module is loaded, before or after the plugin)" if patch.only_if_loaded \
+            else ""
         rows.append(f"| `{patch.target}`{where}{loaded} | `{patch.wrapper}` | {patch.why} | "
                     f"`{patch.lerobot}` |")
     return "\n".join(rows)

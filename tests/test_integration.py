@@ -109,3 +109,27 @@ def test_the_readme_lists_the_table():
     assert block is not None and block.group(1) == integration.markdown_table()
     for patch in (*integration.PATCHES, integration.REGISTRY_SLOTS):
         assert f"`{patch.target}`" in block.group(1)
+
+
+def test_lerobot_eval_imported_after_the_plugin_gets_the_same_patches_as_its_console_script():
+    """A Python caller (or a shard of lerobot-sdn-compare) imports the plugin first, then lerobot-eval's module:
+    the patches that wait for that module apply when it is imported, so eval_info.json gets sdn_metrics."""
+    import json
+    import os
+    import subprocess
+
+    probe = (
+        "import json, sys\n"
+        "import lerobot_sdn\n"
+        "assert 'lerobot.scripts.lerobot_eval' not in sys.modules\n"
+        "from lerobot.scripts import lerobot_eval\n"
+        "from lerobot_sdn.integration import PATCHES\n"
+        "print(json.dumps({p.target: hasattr(getattr(lerobot_eval, p.path[-1]), '__sdn_original__')\n"
+        "                  for p in PATCHES if p.module == 'lerobot.scripts.lerobot_eval'}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    patched = json.loads(done.stdout.strip().splitlines()[-1])
+    assert patched == {"lerobot.scripts.lerobot_eval:rollout": True, "lerobot.scripts.lerobot_eval:eval_policy_all": True,
+                       "lerobot.scripts.lerobot_eval:eval_main": True}

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_sdn.evaluation.episodes import aggregate, episodes_from_rollout, executed_lengths
+from lerobot_sdn.evaluation.episodes import (
+    aggregate,
+    episodes_from_rollout,
+    executed_lengths,
+    format_summary,
+    masking_per_replan,
+)
 from lerobot_sdn.evaluation.recorder import ReplanRecord, ReplanRecorder, StepDiagnostics
 from lerobot_sdn.metrics import (
     action_total_variation,
@@ -112,6 +118,31 @@ def test_candidates_per_step_averaged_per_episode_then_over_episodes():
     assert aggregate([first, second], None)["mean_candidates"] == 6.0
     lerobots_sampler = episodes_from_rollout(actions, done, [ReplanRecord(0, 0.01, None)], fps=None)[0]
     assert lerobots_sampler.mean_candidates is None
+
+
+def test_each_replanning_step_pays_the_masking_of_the_calls_that_fed_its_chunk():
+    # calls 0..6, replanning at 0, 3 and 5: step 0 pays call 0; step 3 calls 1-3 (hand-ons and the history frames
+    # before it); step 5 calls 4-5; call 6 fed no chunk
+    calls = [0.5, 0.001, 0.2, 0.4, 0.002, 0.3, 0.1]
+    assert masking_per_replan(calls, [0, 3, 5]) == pytest.approx([0.5, 0.601, 0.302])
+    assert masking_per_replan(calls, []) == []
+    with pytest.raises(ValueError, match="replanning at calls \\[0, 9\\], but the masking step timed 7 calls"):
+        masking_per_replan(calls, [0, 9])
+
+    actions, done = torch.zeros(2, 6, 1), torch.zeros(2, 6, dtype=torch.bool)
+    done[0, 2:] = True  # env 0 executes 3 steps: replanning steps 0 and 2 are its own, 4 is env 1's alone
+    replans = [ReplanRecord(0, 0.1, None), ReplanRecord(2, 0.2, None), ReplanRecord(4, 0.4, None)]
+    first, second = episodes_from_rollout(actions, done, replans, fps=None, masking_seconds=[0.01, 0.02, 0.03])
+    assert first.masking_ms == pytest.approx([10.0, 20.0]) and second.masking_ms == pytest.approx([10.0, 20.0, 30.0])
+    first.success = second.success = True
+    summary = aggregate([first, second], [0.1, 0.2, 0.4], [0.01, 0.02, 0.03])
+    assert summary["masking_latency"]["mean_ms"] == pytest.approx(20.0)
+    # what a user waits per step: 110, 220, 430 ms
+    assert summary["total_latency"] == {"n": 3, "mean_ms": pytest.approx(760 / 3), "p50_ms": pytest.approx(220.0),
+                                        "p95_ms": pytest.approx(220 + 0.9 * 210)}
+    plain = aggregate([first, second], [0.1, 0.2, 0.4])  # no masking step: the user waits for the policy alone
+    assert plain["masking_latency"] is None and plain["total_latency"] == plain["latency"]
+    assert "masking mean 20.0 ms per replanning step, with it p50 220.0 p95 409.0 ms" in format_summary("all", summary)
 
 
 def test_aggregate_needs_lerobots_verdict():

@@ -264,3 +264,18 @@ def test_a_part_without_replan_times_is_refused():
     del old.info["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"][0]["replan_ms"]
     with pytest.raises(ValueError, match="old: its episodes have no replan_ms"):
         merge_infos([old])
+
+
+def test_parts_pool_the_masking_step_and_refuse_a_part_that_did_not_time_it():
+    early = hand_part("a", 100, [True, False], [[10.0, 20.0], [30.0]], [1.0, 0.0])
+    late = hand_part("b", 102, [True], [[40.0]], [1.0])
+    for part, masking in ((early, [[1.0, 3.0], [5.0]]), (late, [[7.0]])):
+        for row, ms in zip(part.info["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"], masking, strict=True):
+            row["masking_ms"] = ms
+    sdn = merge_infos([late, early])["overall"]["sdn_metrics"]
+    assert sdn["masking_latency"]["n"] == 4 and sdn["masking_latency"]["mean_ms"] == pytest.approx(4.0)
+    # per step: 11, 23, 35, 47 ms
+    assert sdn["total_latency"]["mean_ms"] == pytest.approx(29.0) and sdn["total_latency"]["p50_ms"] == pytest.approx(29.0)
+    untimed = hand_part("c", 103, [False], [[50.0]], [0.0])
+    with pytest.raises(ValueError, match="a timed an object-masking step, c did not; merge parts of one run"):
+        merge_infos([early, late, untimed])

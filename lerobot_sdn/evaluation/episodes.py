@@ -37,6 +37,8 @@ class EpisodeMetrics:
         latency_ms: mean ``select_action`` time of those replanning steps.
         replan_ms: each of those times, in order (with batch size 1 they pool exactly across runs evaluated in
             parts, :mod:`lerobot_sdn.reporting.merge`).
+        masking_ms: for each of those steps, the time the object-masking step of the preprocessor took on the
+            calls whose masks the step's chunk read (:func:`masking_per_replan`); ``None`` without a masking step.
         grounding_margin, stage1_changed_rate, candidate_spread: means over the episode's replanning steps.
         mean_candidates: candidates sampled per replanning step (per observation), over the episode's steps;
             below ``num_samples`` only with adaptive N.
@@ -51,6 +53,7 @@ class EpisodeMetrics:
     n_replans: int | None = None
     latency_ms: float | None = None
     replan_ms: list[float] | None = None
+    masking_ms: list[float] | None = None
     grounding_margin: float | None = None
     stage1_changed_rate: float | None = None
     candidate_spread: float | None = None
@@ -69,10 +72,25 @@ def executed_lengths(done: Tensor) -> list[int]:
     return lengths
 
 
+def masking_per_replan(call_seconds: Sequence[float], replan_steps: Sequence[int]) -> list[float]:
+    """The masking time each replanning step pays: the masking step's times (one per ``select_action`` call of
+    the rollout, in order) summed from the call after the previous replanning step through the step's own call
+    (``replan_steps``, ascending), since those calls computed or handed on the masks its chunk read. Calls
+    after the last replanning step fed no chunk and are not counted."""
+    if any(step >= len(call_seconds) for step in replan_steps):
+        raise ValueError(f"replanning at calls {list(replan_steps)}, but the masking step timed "
+                         f"{len(call_seconds)} calls")
+    starts = [0, *(step + 1 for step in replan_steps)]
+    return [sum(call_seconds[start:step + 1]) for start, step in zip(starts, replan_steps)]
+
+
 def episodes_from_rollout(
-    actions: Tensor, done: Tensor, replans: Sequence[ReplanRecord] | None, fps: float | None
+    actions: Tensor, done: Tensor, replans: Sequence[ReplanRecord] | None, fps: float | None,
+    masking_seconds: Sequence[float] | None = None,
 ) -> list[EpisodeMetrics]:
-    """One :class:`EpisodeMetrics` per environment of a rollout; ``replans`` as the policy recorded them."""
+    """One :class:`EpisodeMetrics` per environment of a rollout; ``replans`` as the policy recorded them,
+    ``masking_seconds`` the masking time of each of them (:func:`masking_per_replan`), ``None`` without a
+    masking step."""
     if actions.ndim != 3 or actions.shape[:2] != done.shape:
         raise ValueError(
             f"actions (B, T, D) and done (B, T) disagree: {tuple(actions.shape)}, {tuple(done.shape)}"
@@ -89,7 +107,10 @@ def episodes_from_rollout(
             atv_per_s=per_second(atv, fps, 1),
         )
         if replans is not None:
-            _add_replans(episode, [r for r in replans if r.step < length], b)
+            kept = [i for i, r in enumerate(replans) if r.step < length]
+            _add_replans(episode, [replans[i] for i in kept], b)
+            if masking_seconds is not None:
+                episode.masking_ms = [masking_seconds[i] * 1000 for i in kept]
         episodes.append(episode)
     return episodes
 
@@ -118,9 +139,14 @@ MEANS = (
 """Episode fields whose aggregate is the mean over the episodes that define them."""
 
 
-def aggregate(episodes: Sequence[EpisodeMetrics], replan_seconds: Sequence[float] | None) -> dict[str, Any]:
+def aggregate(episodes: Sequence[EpisodeMetrics], replan_seconds: Sequence[float] | None,
+              masking_seconds: Sequence[float] | None = None) -> dict[str, Any]:
     """Aggregates of episodes whose ``success`` is set; latency over every replanning step (each counted once,
-    though one step serves all environments of its batch), ``None`` when the policy recorded nothing."""
+    though one step serves all environments of its batch), ``None`` when the policy recorded nothing.
+
+    ``masking_seconds``, one per replanning step as ``replan_seconds``, is the object-masking step's share
+    (``None`` without a masking step): ``masking_latency`` summarises it, ``total_latency`` the policy step
+    plus its masking, what a user waits for a chunk (the policy's latency where nothing was masked)."""
     successes = [e.success for e in episodes]
     if None in successes:
         raise ValueError("every episode needs lerobot's success verdict before aggregation")
@@ -134,6 +160,11 @@ def aggregate(episodes: Sequence[EpisodeMetrics], replan_seconds: Sequence[float
     }
     summary.update({name: mean_of([getattr(e, name) for e in episodes]) for name in MEANS})
     summary["latency"] = None if replan_seconds is None else latency_summary(replan_seconds)
+    summary["masking_latency"] = None if masking_seconds is None else latency_summary(masking_seconds)
+    summary["total_latency"] = None
+    if replan_seconds is not None:
+        masking = [0.0] * len(replan_seconds) if masking_seconds is None else masking_seconds
+        summary["total_latency"] = latency_summary([r + m for r, m in zip(replan_seconds, masking, strict=True)])
     return summary
 
 
@@ -159,6 +190,10 @@ def format_summary(name: str, summary: dict[str, Any]) -> str:
             f"latency mean {_fmt(latency['mean_ms'], '.1f')} p50 {_fmt(latency['p50_ms'], '.1f')} "
             f"p95 {_fmt(latency['p95_ms'], '.1f')} ms over {latency['n']} replanning steps"
         )
+    masking, total = summary["masking_latency"], summary["total_latency"]
+    if masking is not None:
+        parts.append(f"masking mean {_fmt(masking['mean_ms'], '.1f')} ms per replanning step, with it "
+                     f"p50 {_fmt(total['p50_ms'], '.1f')} p95 {_fmt(total['p95_ms'], '.1f')} ms")
     if summary["grounding_margin"] is not None:
         parts.append(f"grounding margin {summary['grounding_margin']:.4g}")
     if summary["stage1_changed_rate"] is not None:

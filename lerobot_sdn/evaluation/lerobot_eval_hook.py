@@ -7,7 +7,9 @@ imported before ``eval_main`` runs, as lerobot's plugin discovery does); lerobot
 are:
 
 - ``rollout``: after each batched rollout, the executed actions it returns (as sent to ``env.step``) give
-  per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics.
+  per-episode JerkRMS and ATV; the policy's :class:`ReplanRecorder` gives latency and the choice diagnostics,
+  and the preprocessor's object-masking step, when it has one, the masking time each replanning step paid.
+  The :data:`rollout_observers` are told of every rollout, before and after it.
 - ``eval_policy_all``: attaches the recorder to the policy for the run, then adds ``sdn_metrics`` to every
   ``per_task[i].metrics`` (per episode and aggregated), ``per_group[g]`` and ``overall`` (aggregated, plus a
   ``run`` description), writes one step's candidates to ``sdn_candidate_fan.json`` next to
@@ -21,15 +23,16 @@ Importing ``lerobot_sdn`` installs the wrappers only where lerobot-eval is alrea
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import json
 import logging
 import threading
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from lerobot.utils.constants import ACTION
 
@@ -39,8 +42,10 @@ from lerobot_sdn.evaluation.episodes import (
     episode_rows,
     episodes_from_rollout,
     format_summary,
+    masking_per_replan,
 )
 from lerobot_sdn.evaluation.recorder import ReplanRecorder, candidate_lines
+from lerobot_sdn.masking.step import ObjectMaskingStep
 
 logger = logging.getLogger("lerobot_sdn")
 
@@ -66,17 +71,38 @@ def run_description(policy: Any) -> dict[str, Any]:
     }
 
 
+class RolloutObserver(Protocol):
+    """Told of every rollout lerobot-eval runs (see :data:`rollout_observers`)."""
+
+    def before_rollout(self, policy: Any, seeds: Sequence[int] | None) -> None:
+        """Before lerobot resets the policy and seeds the environments with ``seeds``."""
+
+    def after_rollout(self, data: dict[str, Any]) -> None:
+        """With what the rollout returned."""
+
+
+rollout_observers: list[RolloutObserver] = []
+"""Observers of lerobot-eval's rollouts in this process (``lerobot-sdn-compare`` seeds every episode and
+counts it); lerobot-eval itself has none."""
+
+
 class EvalCollector:
     """The plugin's records of one ``eval_policy_all`` call, keyed by ``(task_group, task_id)``."""
 
     def __init__(self, envs: dict[str, dict[int, Any]], policy: Any, records_policy: bool,
-                 output_dir: Path | None = None, n_episodes: int | None = None) -> None:
+                 output_dir: Path | None = None, n_episodes: int | None = None, preprocessor: Any = None) -> None:
         self.task_of = {
             id(env): (group, task_id) for group, tasks in envs.items() for task_id, env in tasks.items()
         }
         self.recorder = ReplanRecorder() if records_policy and hasattr(policy, "sdn_step_listeners") else None
+        self.masking_steps = [step for step in getattr(preprocessor, "steps", ())
+                              if isinstance(step, ObjectMaskingStep)]
+        """The preprocessor's object-masking steps: they are timed and told the episode numbers."""
+        self._masking_calls: list[float] | None = [] if self.recorder is not None and self.masking_steps else None
+        """The masking time of each preprocessor call of the rollout in progress, when it is timed."""
         self.episodes: dict[tuple, list[EpisodeMetrics]] = defaultdict(list)
         self.replan_seconds: dict[tuple, list[float]] = defaultdict(list)
+        self.masking_seconds: dict[tuple, list[float]] = defaultdict(list)
         self.fps: float | None = None
         self.batch_size: int | None = None
         self._lock = threading.Lock()
@@ -92,14 +118,44 @@ class EvalCollector:
             self.candidates_file = output_dir / CANDIDATES_FILE
             self.candidates_file.write_text("")
 
-    def start_rollout(self) -> None:
+    def time_masking(self, seconds: float) -> None:
+        """A masking step's timer (see :meth:`attached`)."""
+        self._masking_calls.append(seconds)
+
+    @contextlib.contextmanager
+    def attached(self, policy: Any) -> Iterator[None]:
+        """Listen to ``policy`` and time the masking steps while the block runs."""
+        hooks: list[tuple[list, Any]] = []
+        if self.recorder is not None:
+            hooks.append((policy.sdn_step_listeners, self.recorder))
+        if self._masking_calls is not None:
+            hooks += [(step.timers, self.time_masking) for step in self.masking_steps]
+        for where, hook in hooks:
+            where.append(hook)
+        try:
+            yield
+        finally:
+            for where, hook in hooks:
+                where.remove(hook)
+            for step in self.masking_steps:
+                step.first_episode = None
+
+    def start_rollout(self, env: Any) -> None:
         if self.recorder is not None:
             self.recorder.start_rollout()
+        if self._masking_calls is not None:
+            self._masking_calls.clear()
+        first = len(self.episodes[self.task_of[id(env)]])
+        for step in self.masking_steps:
+            step.first_episode = first
 
     def end_rollout(self, env: Any, data: dict[str, Any]) -> None:
         fps = env.unwrapped.metadata.get("render_fps")
         replans = None if self.recorder is None else list(self.recorder.replans)
-        episodes = episodes_from_rollout(data[ACTION], data["done"], replans, fps)
+        masking = None
+        if replans is not None and self._masking_calls is not None:
+            masking = masking_per_replan(self._masking_calls, [r.step for r in replans])
+        episodes = episodes_from_rollout(data[ACTION], data["done"], replans, fps, masking)
         key = self.task_of[id(env)]
         with self._lock:
             self.fps, self.batch_size = fps, data[ACTION].shape[0]
@@ -111,11 +167,14 @@ class EvalCollector:
             self.episodes[key].extend(episodes)
             if replans is not None:
                 self.replan_seconds[key].extend(r.seconds for r in replans)
+            if masking is not None:
+                self.masking_seconds[key].extend(masking)
 
     def _aggregate(self, keys: list[tuple]) -> dict[str, Any]:
         episodes = [e for key in keys for e in self.episodes[key]]
         seconds = None if self.recorder is None else [s for key in keys for s in self.replan_seconds[key]]
-        return aggregate(episodes, seconds)
+        masking = None if self._masking_calls is None else [s for key in keys for s in self.masking_seconds[key]]
+        return aggregate(episodes, seconds, masking)
 
     def add_to(self, info: dict[str, Any], policy: Any) -> None:
         """Add ``sdn_metrics`` to lerobot's ``info`` (see the module docstring); episodes beyond each task's
@@ -155,12 +214,18 @@ def recording_rollouts(original: Callable) -> Callable:
     @functools.wraps(original)
     def rollout(*args: Any, **kwargs: Any) -> dict:
         collector = _active.collector
-        if collector is None:
+        if collector is None and not rollout_observers:
             return original(*args, **kwargs)
-        env = signature.bind(*args, **kwargs).arguments["env"]
-        collector.start_rollout()
+        arguments = signature.bind(*args, **kwargs).arguments
+        for observer in rollout_observers:
+            observer.before_rollout(arguments["policy"], arguments.get("seeds"))
+        if collector is not None:
+            collector.start_rollout(arguments["env"])
         data = original(*args, **kwargs)
-        collector.end_rollout(env, data)
+        if collector is not None:
+            collector.end_rollout(arguments["env"], data)
+        for observer in rollout_observers:
+            observer.after_rollout(data)
         return data
 
     return rollout
@@ -196,16 +261,14 @@ def adding_sdn_metrics(original: Callable) -> Callable:
         collector = EvalCollector(
             arguments["envs"], policy, records_policy=arguments["max_parallel_tasks"] <= 1,
             output_dir=_output_dir(arguments), n_episodes=arguments["n_episodes"],
+            preprocessor=arguments["preprocessor"],
         )
         _active.collector = collector
-        if collector.recorder is not None:
-            policy.sdn_step_listeners.append(collector.recorder)
         try:
-            info = original(*args, **kwargs)
+            with collector.attached(policy):
+                info = original(*args, **kwargs)
         finally:
             _active.collector = None
-            if collector.recorder is not None:
-                policy.sdn_step_listeners.remove(collector.recorder)
         collector.add_to(info, policy)
         _write_fan(collector, _output_dir(arguments))
         for group, summary in info["per_group"].items():

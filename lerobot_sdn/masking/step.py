@@ -18,10 +18,13 @@ from __future__ import annotations
 
 import atexit
 import logging
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
 from lerobot.configs.types import PipelineFeatureType, PolicyFeature
 from lerobot.processor import ProcessorStep, ProcessorStepRegistry, TransitionKey
 from torch import Tensor
@@ -105,6 +108,13 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
         self._calls = 0
         self._last: tuple[dict[str, Tensor], Tensor] | None = None
         self._logged_missing: set[str] = set()
+        self.timers: list[Callable[[float], None]] = []
+        """Told the wall seconds of every call (lerobot-eval's metrics: the masking time a step pays)."""
+        self.first_episode: int | None = None
+        """The number of the batch's first environment's episode, as lerobot-eval's files number it
+        (``episode_ix`` in ``eval_info.json``), set by whoever knows it before each rollout (lerobot-eval's
+        metrics hook); ``None``: counted from the episodes this step saw."""
+        self._batch = 1
         self._recorder: MaskRecorder | None = None
         if self.masking.debug_dir is not None:
             self._recorder = MaskRecorder(Path(self.masking.debug_dir))
@@ -144,6 +154,18 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
         return features
 
     def __call__(self, transition: dict) -> dict:
+        if not self.timers:
+            return self._masked(transition)
+        start = time.perf_counter()
+        masked = self._masked(transition)
+        if str(self.device).startswith("cuda") and torch.cuda.is_available():  # the detector runs asynchronously
+            torch.cuda.synchronize()
+        seconds = time.perf_counter() - start
+        for timer in self.timers:
+            timer(seconds)
+        return masked
+
+    def _masked(self, transition: dict) -> dict:
         observation = transition.get(TransitionKey.OBSERVATION)
         if not isinstance(observation, dict):
             raise ValueError("sdn masking step: the transition has no observation")
@@ -151,6 +173,7 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
         batch = self._check_images(images)
         if self._calls == 0:
             self.diagnostics.episodes += 1
+            self._batch = batch
         if self._reads_fresh_frame():
             tasks = self._tasks(transition.get(TransitionKey.COMPLEMENTARY_DATA), batch)
             located = self.source.locate(images, tasks, observation)
@@ -224,17 +247,24 @@ class ObjectMaskingStep(RuntimeStep, ProcessorStep):
                     f"({tuple(image.shape)}); masks are computed every {self.replan_every} calls"
                 )
 
+    def _episode_of(self, env: int) -> int:
+        """Environment ``env``'s episode, numbered from 0 as lerobot-eval's files number them."""
+        first = self.first_episode
+        if first is None:  # the same numbering where the episodes of every rollout are counted here
+            first = (self.diagnostics.episodes - 1) * self._batch
+        return first + env
+
     def _handle_missing(self, missing: list[list[str]]) -> None:
-        for names in missing:
+        for env, names in enumerate(missing):
             for name in names:
                 self.diagnostics.missing[name] = self.diagnostics.missing.get(name, 0) + 1
                 if name not in self._logged_missing:
                     self._logged_missing.add(name)
                     logger.warning(
-                        "sdn masking: %r not found in any camera (episode %d); retrying at the next "
-                        "replanning step",
+                        "sdn masking: %r not found in any camera (episode_ix %d, as eval_info.json numbers "
+                        "episodes); retrying at the next replanning step",
                         name,
-                        self.diagnostics.episodes,
+                        self._episode_of(env),
                     )
         lacking = {env: names for env, names in enumerate(missing) if names}
         if not lacking:

@@ -5,7 +5,8 @@ A long evaluation is split so that a killed session loses one part, not the run.
 on seed ``--seed + i``, so a part started at seed ``s`` holds episodes ``s - first_seed + i`` of the whole run:
 the parts must tile the range without gaps or overlaps. Aggregates are recomputed from the joined episodes with
 the hook's own :func:`~lerobot_sdn.evaluation.episodes.aggregate`; latency pools every replanning step's time
-(``replan_ms``), which is exact for batch size 1 (larger batches share one step among several episodes' rows).
+(``replan_ms``, and the masking step's ``masking_ms``), which is exact for batch size 1 (larger batches share one
+step among several episodes' rows).
 Each part's policy noise stream starts from its own ``--seed``, so joined parts are not bit-identical to one call;
 the scenes (the pairing) are. Pure functions of the parsed files; ``run.py merge`` does the I/O.
 """
@@ -45,6 +46,12 @@ class Part:
         return [(entry["task_group"], entry["task_id"]) for entry in self.info["per_task"]]
 
     @property
+    def masking_timed(self) -> bool:
+        """Whether its episodes timed an object-masking step (``masking_ms``)."""
+        return any(row.get("masking_ms") is not None for entry in self.info["per_task"]
+                   for row in entry["metrics"]["sdn_metrics"]["per_episode"])
+
+    @property
     def n_episodes(self) -> int:
         """Episodes per task (lerobot evaluates every task on the same seeds)."""
         counts = {len(entry["metrics"]["successes"]) for entry in self.info["per_task"]}
@@ -77,6 +84,10 @@ def ordered_parts(parts: list[Part]) -> list[Part]:
         if run != first.info["overall"]["sdn_metrics"]["run"]:
             raise ValueError(f"{part.name} ran {run}, {first.name} {first.info['overall']['sdn_metrics']['run']}; "
                              "merge parts of one run")
+        if part.masking_timed != first.masking_timed:
+            timed, untimed = (part, first) if part.masking_timed else (first, part)
+            raise ValueError(f"{timed.name} timed an object-masking step, {untimed.name} did not; merge parts of "
+                             "one run")
     return parts
 
 
@@ -89,7 +100,9 @@ def _episodes(rows: list[dict[str, Any]], name: str, policy_metrics: bool) -> li
 
 def _aggregate(episodes: list[EpisodeMetrics], policy_metrics: bool) -> dict[str, Any]:
     seconds = [ms / 1000 for e in episodes for ms in e.replan_ms] if policy_metrics else None
-    return aggregate(episodes, seconds)
+    timed = policy_metrics and any(e.masking_ms is not None for e in episodes)
+    masking = [ms / 1000 for e in episodes for ms in e.masking_ms] if timed else None
+    return aggregate(episodes, seconds, masking)
 
 
 def _summary(tasks: list[dict[str, Any]], policy_metrics: bool) -> dict[str, Any]:

@@ -157,6 +157,8 @@ def test_missing_object_smoothness_only(caplog):
     assert len(detector.calls) == 2  # retried at the next replanning step
     assert step.diagnostics.missing == {"plate": 4} and step.diagnostics.envs_without_masks == 4
     assert sum("'plate' not found" in r.message for r in caplog.records) == 1  # once per episode
+    # named as eval_info.json and the videos number episodes: from 0, environment b of the batch is episode b
+    assert "(episode_ix 0, as eval_info.json numbers episodes)" in caplog.records[0].message
     detector.boxes["plate"] = BOXES["plate"]  # the object shows up
     third = step(_transition(seed=2))[TransitionKey.OBSERVATION]
     assert (
@@ -169,6 +171,23 @@ def test_missing_object_smoothness_only(caplog):
         del detector.boxes["plate"]
         step(_transition(seed=4))
     assert sum("'plate' not found" in r.message for r in caplog.records) == 2  # logged again in episode 2
+    assert "(episode_ix 2, as" in caplog.records[-1].message  # the second batch of 2 holds episodes 2 and 3
+    step.reset()
+    step.first_episode = 7  # lerobot-eval's metrics hook says where the rollout's episodes start in its task
+    with caplog.at_level(logging.WARNING, logger="lerobot_sdn.masking.step"):
+        step(_transition(seed=5, task=["put the carrot on the plate", "put the plate away"]))
+    assert [r.message.split(" in any camera ")[1][:15] for r in caplog.records[-2:]] == [
+        "(episode_ix 7, ", "(episode_ix 8, "]  # each environment's own episode
+
+
+def test_a_timed_step_tells_its_timers_every_call():
+    step = _step(ScriptedDetector(BOXES), ScriptedTracker(), replan_every=2)
+    times: list[float] = []
+    step(_transition())  # untimed
+    step.timers.append(times.append)
+    for seed in range(3):
+        step(_transition(seed=seed))
+    assert len(times) == 3 and all(seconds >= 0 for seconds in times)
 
 
 def test_object_lost_by_the_tracker_counts_as_missing():
