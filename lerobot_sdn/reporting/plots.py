@@ -75,6 +75,16 @@ def plot_motion(runs: Sequence[Run], path: Path) -> Path:
     return _save(figure, path)
 
 
+def _paired_bars(axis: Any, others: Sequence[Run], reference: Run, key: str, name: str, scale: float = 1.0) -> None:
+    """One bar per run of ``others``: its mean per-seed difference of ``key`` against ``reference`` (times
+    ``scale``), the error bar its 95% interval."""
+    deltas = [tuple(scale * v for v in paired_metric(run, reference, key) or (math.nan,) * 3) for run in others]
+    axis.bar([run.label for run in others], [mean for mean, _, _ in deltas],
+             yerr=[[mean - lo for mean, lo, _ in deltas], [hi - mean for mean, _, hi in deltas]], capsize=4)
+    axis.axhline(0.0, color="black", linewidth=0.8)
+    axis.set_ylabel(f"Δ{name} vs {reference.label} (95% CI)")
+
+
 def plot_paired(runs: Sequence[Run], reference: Run, path: Path) -> Path:
     """Success per run with its Wilson interval; beside it the JerkRMS and ATV differences against ``reference``,
     paired per seed, with their 95% intervals."""
@@ -83,11 +93,39 @@ def plot_paired(runs: Sequence[Run], reference: Run, path: Path) -> Path:
     axes[0].set_ylabel("success % (95% Wilson CI)")
     others = [run for run in runs if run is not reference]
     for axis, (key, name) in zip(axes[1:], (("jerk_rms", "JerkRMS"), ("atv", "ATV")), strict=True):
-        deltas = [paired_metric(run, reference, key) or (math.nan,) * 3 for run in others]
-        axis.bar([run.label for run in others], [mean for mean, _, _ in deltas],
-                 yerr=[[mean - lo for mean, lo, _ in deltas], [hi - mean for mean, _, hi in deltas]], capsize=4)
-        axis.axhline(0.0, color="black", linewidth=0.8)
-        axis.set_ylabel(f"Δ{name} vs {reference.label} (95% CI)")
+        _paired_bars(axis, others, reference, key, name)
+    for axis in axes:
+        axis.tick_params(axis="x", rotation=20)
+    return _save(figure, path)
+
+
+def _latency_bars(axis: Any, runs: Sequence[Run]) -> None:
+    """Per run, what a replanning step costs: the median of policy step plus masking step, the error bar to its
+    95th percentile, the masking step's median drawn inside."""
+    labels = [run.label for run in runs]
+    totals = [run.overall.get("total_latency") or {} for run in runs]
+    p50 = [total.get("p50_ms") or 0.0 for total in totals]
+    p95 = [total.get("p95_ms") or 0.0 for total in totals]
+    masking = [(run.overall.get("masking_latency") or {}).get("p50_ms") or 0.0 for run in runs]
+    axis.bar(labels, p50, yerr=[[0.0] * len(p50), [hi - mid for mid, hi in zip(p50, p95, strict=True)]],
+             capsize=4, color="tab:green", label="policy + masking, p50 (bar to p95)")
+    axis.bar(labels, masking, width=0.4, color="tab:gray", label="masking step, p50")
+    axis.set_ylabel("ms per replanning step")
+    axis.legend(fontsize=7)
+
+
+def plot_comparison(runs: Sequence[Run], reference: Run, path: Path) -> Path:
+    """``lerobot-sdn-compare``'s picture: success per run with its Wilson interval; the success, JerkRMS and ATV
+    differences against ``reference`` paired per seed, with their 95% intervals; latency per replanning step."""
+    figure, axes = plt.subplots(1, 5, figsize=(21, 3.8))
+    _success_bars(axes[0], runs)
+    axes[0].set_ylabel("success % (95% Wilson CI)")
+    axes[0].set_ylim(0, 100)
+    others = [run for run in runs if run is not reference]
+    _paired_bars(axes[1], others, reference, "success", "success pp", scale=100.0)
+    for axis, (key, name) in zip(axes[2:4], (("jerk_rms", "JerkRMS"), ("atv", "ATV")), strict=True):
+        _paired_bars(axis, others, reference, key, name)
+    _latency_bars(axes[4], runs)
     for axis in axes:
         axis.tick_params(axis="x", rotation=20)
     return _save(figure, path)

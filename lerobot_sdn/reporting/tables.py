@@ -163,3 +163,26 @@ def detectability_lines(runs: Sequence[Run], reference: Run, power: float = 0.8,
             lines.append(f"{head}; at that discordance the exact McNemar test (alpha {alpha:g}) detects a difference "
                          f"of {100 * detectable:.1f} points with {power:.0%} power")
     return lines
+
+
+def paired_report(runs: Sequence[Run], reference: Run, wall_s: dict[str, float] | None = None) -> str:
+    """``runs`` paired per seed with ``reference`` (one of them): outcomes (:func:`paired_table`), what the
+    McNemar test could detect at the discordance observed (:func:`detectability_lines`), and costs
+    (:func:`cost_table`, with each label's wall seconds when given)."""
+    lines = [paired_table(runs, reference), "", *(f"- {line}" for line in detectability_lines(runs, reference)), "",
+             cost_table(runs, wall_s)]
+    return "\n".join(lines)
+
+
+def latency_table(runs: Sequence[Run]) -> str:
+    """Per run, per replanning step: candidates sampled, the policy step's latency (p50, p95), the object-masking
+    step's (mean, p95; ``-`` without one) and their sum, what a user waits for a chunk (p50, p95)."""
+    rows = []
+    for run in runs:
+        o = run.overall
+        policy, masking, total = (o.get(key) or {} for key in ("latency", "masking_latency", "total_latency"))
+        rows.append([run.label, run.candidates, _num(policy.get("p50_ms"), ".1f"), _num(policy.get("p95_ms"), ".1f"),
+                     _num(masking.get("mean_ms"), ".1f"), _num(masking.get("p95_ms"), ".1f"),
+                     _num(total.get("p50_ms"), ".1f"), _num(total.get("p95_ms"), ".1f")])
+    return _table(["condition", "candidates per step", "policy p50 (ms)", "policy p95 (ms)", "masking mean (ms)",
+                   "masking p95 (ms)", "total p50 (ms)", "total p95 (ms)"], rows)

@@ -24,8 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import shutil
 import subprocess
 import sys
 import time
@@ -49,12 +47,12 @@ from lerobot_sdn.experiments.closed_loop import (
     video_command,
     with_dropped_stats,
 )
-from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE, FAN_FILE
+from lerobot_sdn.evaluation import parts
+from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
-from lerobot_sdn.reporting.merge import Part, merge_infos, merged_candidate_lines
 from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve
 from lerobot_sdn.reporting.runs import Run, load_run
-from lerobot_sdn.reporting.tables import cost_table, detectability_lines, paired_table
+from lerobot_sdn.reporting.tables import paired_report
 
 MODES_FILE = "decoy_modes.json"
 
@@ -77,9 +75,9 @@ def positive_int(text: str) -> int:
 def run_logged(argv: list[str], out_dir: Path, leg: str = "") -> float:
     """Run ``argv`` (log to ``<out_dir><leg>.log``, unbuffered so that a killed run keeps its log, with Python's
     fault handler on so that a run killed by a native crash logs where it was), write
-    ``<out_dir>/run_meta<leg>.json``; return wall seconds."""
+    ``<out_dir>/run_meta<leg>.json``; return wall seconds. A failed command ends this one."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    started = parts.utc_now()
     start = time.perf_counter()
     log_path = f"{out_dir}{leg}.log"
     with open(log_path, "w") as log:
@@ -88,9 +86,8 @@ def run_logged(argv: list[str], out_dir: Path, leg: str = "") -> float:
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"{argv[0]} failed ({done.returncode}); see {log_path}")
-    meta = {"argv": argv, "wall_s": round(seconds, 1), "started_utc": started, "host": platform.node(),
-            "cpus": os.cpu_count(), "omp_num_threads": os.environ.get("OMP_NUM_THREADS")}
-    (out_dir / f"run_meta{leg}.json").write_text(json.dumps(meta, indent=2) + "\n")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / f"run_meta{leg}.json").write_text(json.dumps(parts.run_meta(argv, seconds, started), indent=2) + "\n")
     return seconds
 
 
@@ -131,98 +128,45 @@ def reference_run(runs: list[Run], out_root: Path, reference: str | None) -> Run
 
 
 def report(runs: list[Run], base: Run) -> str:
-    """``runs`` paired per seed with ``base`` (one of them): outcomes, what the McNemar test could detect at the
-    discordance observed, and costs."""
-    wall = {run.label: json.loads((run.folder / "run_meta.json").read_text())["wall_s"] for run in runs
-            if (run.folder / "run_meta.json").exists()}
-    lines = [paired_table(runs, base), "", *(f"- {line}" for line in detectability_lines(runs, base)), "",
-             cost_table(runs, wall)]
-    return "\n".join(lines)
+    """``runs`` paired per seed with ``base`` (one of them), with each arm's wall seconds."""
+    wall = {run.label: json.loads((run.folder / parts.RUN_META).read_text())["wall_s"] for run in runs
+            if (run.folder / parts.RUN_META).exists()}
+    return paired_report(runs, base, wall)
 
 
 def run_flag(run_dir: Path, flag: str) -> str:
     """The value of lerobot-eval's ``flag`` (``--seed``, ``--policy.path``) in the run's ``run_meta.json``."""
-    argv = json.loads((run_dir / "run_meta.json").read_text())["argv"]
-    values = [arg.split("=", 1)[1] for arg in argv if arg.startswith(f"{flag}=")]
-    if not values:
-        raise SystemExit(f"{run_dir}/run_meta.json: lerobot-eval ran without {flag}=; evaluate with run.py eval")
-    return values[-1]
-
-
-def with_flags(argv: list[str], flags: dict[str, str]) -> list[str]:
-    """``argv`` with each ``flag=`` argument's value replaced by ``flags[flag]``."""
-    replaced = []
-    for arg in argv:
-        name = arg.split("=", 1)[0]
-        replaced.append(f"{name}={flags[name]}" if name in flags else arg)
-    return replaced
+    try:
+        return parts.run_flag(run_dir, flag)
+    except ValueError as error:
+        raise SystemExit(f"{error}; evaluate with run.py eval") from None
 
 
 def merge_run(part_dirs: list[Path], out: Path) -> dict:
-    """Write the run that ``part_dirs`` (one arm on consecutive seed ranges) make together into ``out``
-    (:mod:`lerobot_sdn.reporting.merge`): ``eval_info.json``, the candidates when every part recorded them, the
-    first part's candidate fan, and ``run_meta.json`` whose ``argv`` is the one lerobot-eval call the parts stand
-    for, with each part's own metadata under ``parts``. Returns the merged ``overall``."""
+    """The run ``part_dirs`` (``run.py eval``'s folders of one arm on consecutive seed ranges) make together,
+    written into ``out`` (:func:`lerobot_sdn.evaluation.parts.merge_run`); returns its ``overall``."""
     if out.exists():
         raise SystemExit(f"--out {out}: exists; remove it or choose another folder")
     for folder in part_dirs:
-        for name in ("eval_info.json", "run_meta.json"):
+        for name in ("eval_info.json", parts.RUN_META):
             if not (folder / name).is_file():
                 raise SystemExit(f"--parts: {folder / name} does not exist; pass run.py eval's <out>/<arm> folders")
-    # a part's name is its folder
-    parts = [Part(str(folder), int(run_flag(folder, "--seed")), json.loads((folder / "eval_info.json").read_text()))
-             for folder in part_dirs]
-    recorded = [(folder / CANDIDATES_FILE).is_file() for folder in part_dirs]
-    if any(recorded) and not all(recorded):
-        missing = [str(folder) for folder, has in zip(part_dirs, recorded) if not has]
-        raise SystemExit(f"--parts: {', '.join(missing)} recorded no {CANDIDATES_FILE} but the other parts did; "
-                         "evaluate every part with the same --sdn flags")
     try:
-        info = merge_infos(parts)
+        return parts.merge_run(part_dirs, out)
+    except parts.UnevenCandidatesError as error:
+        raise SystemExit(f"--parts: {error}; evaluate every part with the same --sdn flags") from None
     except ValueError as error:
         raise SystemExit(f"--parts: {error}") from None
-    out.mkdir(parents=True)
-    (out / "eval_info.json").write_text(json.dumps(info, indent=2) + "\n")
-    if all(recorded):
-        def lines_of(part: Part):
-            with open(Path(part.name) / CANDIDATES_FILE) as lines:
-                yield from (json.loads(line) for line in lines)
-
-        with open(out / CANDIDATES_FILE, "w") as merged:
-            merged.writelines(json.dumps(line) + "\n" for line in merged_candidate_lines(parts, lines_of))
-    if (part_dirs[0] / FAN_FILE).is_file():
-        shutil.copy(part_dirs[0] / FAN_FILE, out / FAN_FILE)
-    metas = {folder: json.loads((folder / "run_meta.json").read_text()) for folder in part_dirs}
-    first = min(parts, key=lambda part: part.seed)
-    meta = metas[Path(first.name)]
-    argv = with_flags(meta["argv"], {"--seed": str(first.seed), "--output_dir": str(out),
-                                     "--eval.n_episodes": str(info["overall"]["n_episodes"])})
-    merged_meta = {**meta, "argv": argv, "wall_s": round(sum(m["wall_s"] for m in metas.values()), 1),
-                   "parts": [{"folder": str(folder), **m} for folder, m in metas.items()]}
-    (out / "run_meta.json").write_text(json.dumps(merged_meta, indent=2) + "\n")
-    return info["overall"]
 
 
 def evaluate_in_parts(spec: EvalSpec, part_size: int, run: Callable[[list[str], Path], float] = run_logged) -> None:
-    """``spec`` evaluated in parts (:func:`part_specs`) and merged into ``spec.output_dir``. A part already
-    evaluated with the same command is kept, so the same call goes on where a killed one stopped; an unfinished
-    part starts again."""
-    if (spec.output_dir / "eval_info.json").is_file():
-        print(f"{spec.condition}: {spec.output_dir} is evaluated already; kept", flush=True)
-        return
-    parts = part_specs(spec, part_size)
-    for part in parts:
-        argv, seeds = eval_command(part), f"seeds {part.seed}-{part.seed + part.n_episodes - 1}"
-        if (part.output_dir / "run_meta.json").is_file():
-            ran = json.loads((part.output_dir / "run_meta.json").read_text())["argv"]
-            if ran[1:] != argv[1:]:  # the executable's path may differ between machines
-                raise SystemExit(f"{part.output_dir}: evaluated as {' '.join(ran[1:])}, this run needs "
-                                 f"{' '.join(argv[1:])}; remove that part or choose another --out")
-            print(f"{spec.condition} {seeds}: kept {part.output_dir}", flush=True)
-            continue
-        shutil.rmtree(part.output_dir, ignore_errors=True)
-        print(f"{spec.condition} {seeds}: {run(argv, part.output_dir):.0f} s", flush=True)
-    merge_run([part.output_dir for part in parts], spec.output_dir)
+    """``spec`` evaluated in parts (:func:`part_specs`) and merged into ``spec.output_dir``, going on where a
+    killed call stopped (:func:`lerobot_sdn.evaluation.parts.evaluate_in_parts`)."""
+    specs = [(eval_command(part), part.output_dir) for part in part_specs(spec, part_size)]
+    try:
+        parts.evaluate_in_parts(specs, spec.output_dir, spec.condition, run)
+    except parts.PartMismatchError as error:
+        raise SystemExit(f"{error}; remove that part or choose another --out") from None
 
 
 def decoy_modes(run_dir: Path) -> dict:
