@@ -3,7 +3,7 @@
 An arm is ``base`` (the policy alone: ``--policy.sdn.enable=false``, lerobot's own sampler) or a method of
 ``--policy.sdn.method`` with optional overrides of its ``--policy.sdn.*`` settings after colons
 (``sdn:num_samples=24:knn_k=8``). Each arm becomes the lerobot-eval flags it adds to the command's own; the
-method names and setting values are checked where lerobot parses them (:class:`~lerobot_sdn.config.SDNConfig`),
+method names and setting values are checked where lerobot parses them (:class:`~lerobot_sdn.core.config.SDNConfig`),
 so that the names and ranges have one owner. Pure: no lerobot import.
 """
 

@@ -34,7 +34,10 @@ POLL_S = 1.0
 def worker_env(environ: dict[str, str]) -> dict[str, str]:
     """The environment variables of every shard's worker."""
     passed = {name: environ[name] for name in PASSED_ON if name in environ}
-    return {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "TQDM_DISABLE": "1", "MUJOCO_GL": "egl", **passed}
+    # one thread each for torch and for Mesa's software renderer (llvmpipe, EGL without a GPU), which otherwise
+    # starts a thread per core in every shard
+    return {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "LP_NUM_THREADS": "1", "TQDM_DISABLE": "1",
+            "MUJOCO_GL": "egl", **passed}
 
 
 @dataclass

@@ -120,3 +120,11 @@ def test_nothing_is_written_before_the_settings_are_checked(capsys, tiny_diffusi
     assert not out.exists()
     assert Arm("base", None).folder == "base"
     assert not Path("check").exists()  # the arms are parsed with a folder no one writes to
+
+
+def test_every_shard_runs_one_torch_thread_and_one_renderer_thread():
+    from lerobot_sdn.compare.engine import worker_env
+
+    env = worker_env({"MUJOCO_GL": "osmesa", "HOME": "/root", "PYTHONPATH": "/hooks"})
+    assert (env["OMP_NUM_THREADS"], env["MKL_NUM_THREADS"], env["LP_NUM_THREADS"]) == ("1", "1", "1")
+    assert (env["MUJOCO_GL"], env["PYTHONPATH"]) == ("osmesa", "/hooks") and "HOME" not in env

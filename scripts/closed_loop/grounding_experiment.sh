@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Issue #23's pre-registered arms (docs/closed_loop_protocol_grounding.md, section 3), one after another, each as
+# run.py eval parts of 25 seeds under outputs/closed_loop/eval/grounding/<arm>/ (run it again to go on from the
+# last finished part). Usage: grounding_experiment.sh ARM [ARM ...], one such process per core, e.g.
+#   nohup nice scripts/closed_loop/grounding_experiment.sh sdn_grounding base density > core1.log 2>&1 &
+#   nohup nice scripts/closed_loop/grounding_experiment.sh sdn_grounding_sham sdn_grounding_state masked_input > core2.log 2>&1 &
+set -u
+cd "$(dirname "$0")/../.."
+export OMP_NUM_THREADS=1 LP_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1
+CK=docs/closed_loop_results/dp_tc200/checkpoint
+G=outputs/closed_loop/eval/grounding
+MASK="--env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator --sdn num_samples=8 --sdn knn_k=4 --sdn top_m=3"
+for arm in "$@"; do
+  case $arm in
+    sdn_full_ddim50) seed=40000 n=300 flags="--conditions sdn_full $MASK --policy num_inference_steps=50";;
+    sdn_smoothness_ddim50) seed=40000 n=300 flags="--conditions sdn_smoothness --sdn num_samples=8 --policy num_inference_steps=50";;
+    sdn_grounding_ddim50) seed=40000 n=100 flags="--conditions sdn_grounding $MASK --policy num_inference_steps=50";;
+    base) seed=41000 n=200 flags="--conditions base";;
+    sdn_grounding) seed=41000 n=200 flags="--conditions sdn_grounding $MASK";;
+    sdn_grounding_sham) seed=41000 n=200 flags="--conditions sdn_grounding $MASK --sdn masking.source=sham";;
+    sdn_grounding_state) seed=41000 n=200 flags="--conditions sdn_grounding --sdn corruption=state --sdn num_samples=8 --sdn knn_k=4 --sdn top_m=3";;
+    density) seed=41000 n=200 flags="--conditions density --sdn num_samples=8 --sdn knn_k=4";;
+    masked_input) seed=41000 n=100 flags="--conditions masked_input --env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator";;
+    *) echo "unknown arm $arm (see docs/closed_loop_protocol_grounding.md, section 3)"; exit 2;;
+  esac
+  echo "== $arm start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD)"
+  # shellcheck disable=SC2086  # the flags are words
+  .venv/bin/python scripts/closed_loop/run.py eval --checkpoint $CK --out $G/$arm --seed $seed \
+    --n-episodes $n --part-size 25 $flags
+  echo "== $arm end $(date -u +%FT%TZ) rc $?"
+done
