@@ -1,0 +1,139 @@
+#!/usr/bin/env python
+"""Issue #23's pre-registered tests (docs/closed_loop_protocol_grounding.md, section 4), once a question's arms
+are complete: the paired tables and the reading the protocol fixed in advance.
+
+    python scripts/closed_loop/grounding_report.py [--results docs/closed_loop_results] [--out REPORT.md]
+
+Each arm is the merged folder ``dp_tc200_s40000/<arm>`` or ``dp_tc200_s41000/<arm>`` (``run.py merge`` of its
+parts). A question whose arms are not all there with the protocol's number of episodes is listed as not ready
+and not analysed (the protocol's stopping rule): nothing of it is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lerobot_sdn.reporting.paired import success_pairs
+from lerobot_sdn.reporting.runs import Run, load_run
+from lerobot_sdn.reporting.tables import paired_report
+
+ALPHA = 0.05
+
+ARMS = {  # arm -> (results folder, episodes), the protocol's section 3
+    "sdn_full_ddim50": ("dp_tc200_s40000", 300),
+    "sdn_smoothness_ddim50": ("dp_tc200_s40000", 300),
+    "sdn_grounding_ddim50": ("dp_tc200_s40000", 100),
+    "base": ("dp_tc200_s41000", 200),
+    "sdn_grounding": ("dp_tc200_s41000", 200),
+    "sdn_grounding_sham": ("dp_tc200_s41000", 200),
+    "sdn_grounding_state": ("dp_tc200_s41000", 200),
+    "density": ("dp_tc200_s41000", 200),
+    "masked_input": ("dp_tc200_s41000", 100),
+}
+
+QUESTIONS = {  # question -> (its arms, the reference of its table)
+    "A. Does stage 1 add success to stage 2 at 50 DDIM steps?":
+        (["sdn_full_ddim50", "sdn_smoothness_ddim50", "sdn_grounding_ddim50"], "sdn_smoothness_ddim50"),
+    "B. Is what stage 1 needs at 10 steps the object, or any hidden region?":
+        (["sdn_grounding", "sdn_grounding_sham", "base"], "sdn_grounding"),
+    "C. Does stage 1 at 10 steps need object information at all?":
+        (["sdn_grounding", "sdn_grounding_state", "density", "base"], "sdn_grounding"),
+    "Every 10-step arm paired with the policy alone":
+        (["base", "sdn_grounding", "sdn_grounding_sham", "sdn_grounding_state", "density"], "base"),
+    "D. Does the policy look at the cube? (descriptive, seeds 41000-41099)": (["base", "masked_input"], "base"),
+}
+
+
+def complete_run(results: Path, arm: str) -> Run | None:
+    folder, episodes = ARMS[arm]
+    path = results / folder / arm
+    if not (path / "eval_info.json").is_file():
+        return None
+    run = load_run(path, label=arm)
+    return run if run.overall["n_episodes"] == episodes else None
+
+
+def holm(p_values: list[float]) -> list[float]:
+    """Holm-adjusted p-values, in the order given."""
+    order = sorted(range(len(p_values)), key=lambda i: p_values[i])
+    adjusted, running = [0.0] * len(p_values), 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p_values) - rank) * p_values[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def test_line(arm: Run, reference: Run, p: float | None = None) -> str:
+    pairs = success_pairs(arm, reference)
+    mean, low, high = (100 * v for v in pairs.difference)
+    p_text = f"p = {pairs.p_value:.3g}" + ("" if p is None else f", Holm-adjusted p = {p:.3g}")
+    return (f"{arm.label} vs {reference.label}: {mean:+.1f} points [{low:+.1f}, {high:+.1f}], seeds +{pairs.won}/"
+            f"-{pairs.lost} of {pairs.pairs}, exact McNemar {p_text}")
+
+
+def above(arm: Run, reference: Run, p: float | None = None) -> bool:
+    """``arm`` succeeds more than ``reference``, significantly at ALPHA (on ``p`` when given)."""
+    pairs = success_pairs(arm, reference)
+    return pairs.won > pairs.lost and (pairs.p_value if p is None else p) < ALPHA
+
+
+def reading(question: str, runs: dict[str, Run]) -> list[str]:
+    """The protocol's tests of ``question`` and the reading it fixed for their outcome."""
+    if question.startswith("A."):
+        full, smooth = runs["sdn_full_ddim50"], runs["sdn_smoothness_ddim50"]
+        verdict = ("stage 1 adds success to stage 2 at 50 steps" if above(full, smooth) else
+                   "stage 2 beats both stages at 50 steps" if above(smooth, full) else
+                   "no difference detected at this sample size (the interval says how large one could be)")
+        return [f"Primary A: {test_line(full, smooth)}. Reading: {verdict}."]
+    if question.startswith("B."):
+        real, sham, base = runs["sdn_grounding"], runs["sdn_grounding_sham"], runs["base"]
+        if above(real, sham):
+            verdict = "the object matters for stage 1 (the cube's mask beats the sham)"
+        elif above(sham, base):
+            verdict = "stage 1's gain at 10 steps is not object grounding (the sham does it too, above base)"
+        else:
+            verdict = "inconclusive at this sample size"
+        return [f"Primary B: {test_line(real, sham)}.", f"Sham vs base: {test_line(sham, base)}.",
+                f"Reading: {verdict}."]
+    if question.startswith("C."):
+        real, base = runs["sdn_grounding"], runs["base"]
+        controls = [runs["sdn_grounding_state"], runs["density"]]
+        adjusted = holm([success_pairs(control, real).p_value for control in controls])
+        lines = []
+        for control, p in zip(controls, adjusted, strict=True):
+            lines.append(f"{test_line(control, real, p)}; vs base: {test_line(control, base)}.")
+            below = success_pairs(control, real).lost > success_pairs(control, real).won and p < ALPHA
+            if not below and above(control, base):
+                lines.append(f"Reading for {control.label}: stage 1's gain is reproducible without object information.")
+            if above(control, real, p):
+                lines.append(f"Reading for {control.label}: object information does not help stage 1 here.")
+        return lines
+    return []
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", type=Path, default=Path("docs/closed_loop_results"))
+    parser.add_argument("--out", type=Path, default=None, help="also write the report here")
+    args = parser.parse_args(argv)
+    sections = []
+    for question, (arms, reference) in QUESTIONS.items():
+        runs = {arm: complete_run(args.results, arm) for arm in arms}
+        missing = [arm for arm, run in runs.items() if run is None]
+        if missing:
+            sections.append(f"## {question}\n\nnot ready: {', '.join(missing)} incomplete or not merged\n")
+            continue
+        ordered = [runs[arm] for arm in arms]
+        body = [paired_report(ordered, runs[reference]), "", *reading(question, runs)]
+        sections.append(f"## {question}\n\n" + "\n".join(body) + "\n")
+    text = "\n".join(sections)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
