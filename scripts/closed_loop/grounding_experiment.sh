@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Issue #23's pre-registered arms (docs/closed_loop_protocol_grounding.md, section 3), one after another, each as
 # run.py eval parts of 25 seeds under outputs/closed_loop/eval/grounding/<arm>/ (run it again to go on from the
-# last finished part). Usage: grounding_experiment.sh ARM [ARM ...], one such process per core, e.g.
+# last finished part; parts committed under docs/closed_loop_results/dp_tc200_s4xxxx/<arm>_parts/ are copied back
+# first, so a new machine goes on from them too). A finished arm's merged eval_info.json and run_meta.json are
+# copied to docs/closed_loop_results/dp_tc200_s4xxxx/<arm>/. Usage: grounding_experiment.sh ARM [ARM ...], one such process per core, e.g.
 #   nohup nice scripts/closed_loop/grounding_experiment.sh sdn_grounding base density > core1.log 2>&1 &
 #   nohup nice scripts/closed_loop/grounding_experiment.sh sdn_grounding_sham sdn_grounding_state masked_input > core2.log 2>&1 &
 set -u
@@ -23,9 +25,20 @@ for arm in "$@"; do
     masked_input) seed=41000 n=100 flags="--conditions masked_input --env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator";;
     *) echo "unknown arm $arm (see docs/closed_loop_protocol_grounding.md, section 3)"; exit 2;;
   esac
+  case $arm in *_ddim50) results=docs/closed_loop_results/dp_tc200_s40000;; *) results=docs/closed_loop_results/dp_tc200_s41000;; esac
+  for part in "$results/${arm}_parts"/*/; do  # finished parts committed by an earlier session
+    [ -f "$part/run_meta.json" ] || continue
+    kept="$G/$arm/parts/$(basename "$part")"
+    [ -f "$kept/run_meta.json" ] || { mkdir -p "$kept" && cp "$part/eval_info.json" "$part/run_meta.json" "$kept/"; }
+  done
   echo "== $arm start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD)"
   # shellcheck disable=SC2086  # the flags are words
   .venv/bin/python scripts/closed_loop/run.py eval --checkpoint $CK --out $G/$arm --seed $seed \
     --n-episodes $n --part-size 25 $flags
-  echo "== $arm end $(date -u +%FT%TZ) rc $?"
+  rc=$?
+  condition=${flags#--conditions }; condition=${condition%% *}
+  if [ $rc -eq 0 ] && [ -f "$G/$arm/$condition/eval_info.json" ]; then
+    mkdir -p "$results/$arm" && cp "$G/$arm/$condition/eval_info.json" "$G/$arm/$condition/run_meta.json" "$results/$arm/"
+  fi
+  echo "== $arm end $(date -u +%FT%TZ) rc $rc"
 done
