@@ -8,10 +8,8 @@
 #   nohup nice scripts/closed_loop/grounding_experiment.sh sdn_grounding_sham sdn_grounding_state masked_input > core2.log 2>&1 &
 set -u
 cd "$(dirname "$0")/../.."
-export OMP_NUM_THREADS=1 LP_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1
-CK=docs/closed_loop_results/dp_tc200/checkpoint
+source scripts/closed_loop/arms.sh
 G=outputs/closed_loop/eval/grounding
-MASK="--env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator --sdn num_samples=8 --sdn knn_k=4 --sdn top_m=3"
 for arm in "$@"; do
   case $arm in
     sdn_full_ddim50) seed=40000 n=300 flags="--conditions sdn_full $MASK --policy num_inference_steps=50";;
@@ -31,14 +29,11 @@ for arm in "$@"; do
     kept="$G/$arm/parts/$(basename "$part")"
     [ -f "$kept/run_meta.json" ] || { mkdir -p "$kept" && cp "$part/eval_info.json" "$part/run_meta.json" "$kept/"; }
   done
-  echo "== $arm start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD)"
   # shellcheck disable=SC2086  # the flags are words
-  .venv/bin/python scripts/closed_loop/run.py eval --checkpoint $CK --out $G/$arm --seed $seed \
-    --n-episodes $n --part-size 25 $flags
+  run_arm $G/$arm $seed $n $flags
   rc=$?
   condition=${flags#--conditions }; condition=${condition%% *}
   if [ $rc -eq 0 ] && [ -f "$G/$arm/$condition/eval_info.json" ]; then
     mkdir -p "$results/$arm" && cp "$G/$arm/$condition/eval_info.json" "$G/$arm/$condition/run_meta.json" "$results/$arm/"
   fi
-  echo "== $arm end $(date -u +%FT%TZ) rc $rc"
 done

@@ -6,22 +6,13 @@
 # SHIFT is light_shift or table_shift; one such process per core.
 set -u
 cd "$(dirname "$0")/../.."
-export OMP_NUM_THREADS=1 LP_NUM_THREADS=1 MKL_NUM_THREADS=1 MUJOCO_GL=egl HF_HUB_OFFLINE=1
-CK=docs/closed_loop_results/dp_tc200/checkpoint
-MASK="--env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator --sdn num_samples=8 --sdn knn_k=4 --sdn top_m=3"
+source scripts/closed_loop/arms.sh
 what=${1:?gauge or eval}; shift_name=${2:?light_shift or table_shift}; shift 2
 case $shift_name in light_shift|table_shift) ;; *) echo "unknown shift $shift_name: light_shift or table_shift"; exit 2;; esac
-run() {  # run OUT SEED N FLAGS...
-  local out=$1 seed=$2 n=$3; shift 3
-  echo "== $out start $(date -u +%FT%TZ) commit $(git rev-parse --short HEAD)"
-  .venv/bin/python scripts/closed_loop/run.py eval --checkpoint $CK --out "$out" --seed "$seed" --n-episodes "$n" \
-    --part-size 25 "$@"
-  echo "== $out end $(date -u +%FT%TZ) rc $?"
-}
 case $what in
   gauge)
     for level in "$@"; do
-      run outputs/closed_loop/eval/shift_gauge/${shift_name}_$level 5000 100 --conditions base --env "$shift_name=$level"
+      run_arm outputs/closed_loop/eval/shift_gauge/${shift_name}_$level 5000 100 --conditions base --env "$shift_name=$level"
     done;;
   eval)
     level=${1:?the level chosen by the gauge}; shift
@@ -33,7 +24,7 @@ case $what in
         *) echo "unknown arm $arm: base, sdn_full or sdn_smoothness"; exit 2;;
       esac
       # shellcheck disable=SC2086  # the flags are words
-      run outputs/closed_loop/eval/shift_${shift_name}_s60000 60000 200 $flags --env "$shift_name=$level"
+      run_arm outputs/closed_loop/eval/shift_${shift_name}_s60000 60000 200 $flags --env "$shift_name=$level"
     done;;
   *) echo "unknown step $what: gauge or eval"; exit 2;;
 esac
