@@ -100,11 +100,12 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
     if question.startswith("C."):
         real, base = runs["sdn_grounding"], runs["base"]
         controls = [runs["sdn_grounding_state"], runs["density"]]
-        adjusted = holm([success_pairs(control, real).p_value for control in controls])
+        versus_real = [success_pairs(control, real) for control in controls]
+        adjusted = holm([pairs.p_value for pairs in versus_real])
         lines = []
-        for control, p in zip(controls, adjusted, strict=True):
+        for control, pairs, p in zip(controls, versus_real, adjusted, strict=True):
             lines.append(f"{test_line(control, real, p)}; vs base: {test_line(control, base)}.")
-            below = success_pairs(control, real).lost > success_pairs(control, real).won and p < ALPHA
+            below = pairs.lost > pairs.won and p < ALPHA
             if not below and above(control, base):
                 lines.append(f"Reading for {control.label}: stage 1's gain is reproducible without object information.")
             if above(control, real, p):
