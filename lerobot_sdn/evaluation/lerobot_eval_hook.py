@@ -240,11 +240,12 @@ def recording_rollouts(original: Callable) -> Callable:
         env = arguments["env"]
         for observer in rollout_observers:
             observer.before_rollout(arguments["policy"], arguments.get("seeds"))
-        if collector is not None:
-            collector.start_rollout(env)
-        with recording_flags(env) as flags:
+        if collector is None:
             data = original(*args, **kwargs)
-        if collector is not None:
+        else:
+            collector.start_rollout(env)
+            with recording_flags(env) as flags:
+                data = original(*args, **kwargs)
             collector.end_rollout(env, data, flags)
         for observer in rollout_observers:
             observer.after_rollout(data)
