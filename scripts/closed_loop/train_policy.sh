@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# A Diffusion Policy trained here with dp_tc200's recipe, end to end on one core: 200 scripted demos recorded at
+# 240x320 (PNG), converted to mp4, 20000 training steps, exported. Every stage is skipped when its result exists,
+# so running it again after a killed session goes on where it stopped (the training from its last checkpoint).
+# On the project's 2-core machine: recording ~40 min, conversion ~8 min, training ~3 h of one core.
+#
+#   scripts/closed_loop/train_policy.sh DATASET POLICY [record_expert_dataset.py flags ...]
+#
+# writes outputs/closed_loop/datasets/DATASET_240x320[_mp4], outputs/closed_loop/train/POLICY (loss curve:
+# run.py curve) and the evaluated export docs/closed_loop_results/POLICY/checkpoint (commit it). The recording
+# flags name the task and the demos' mix, e.g. `--task AlohaTransferCube-v0 --decoy-share 0.4` (dp_decoy40).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+export MUJOCO_GL=egl OMP_NUM_THREADS=1 LP_NUM_THREADS=1 HF_HUB_OFFLINE=1
+dataset=${1:?DATASET name}; policy=${2:?POLICY name}; shift 2
+PY=.venv/bin/python
+RUN=scripts/closed_loop/run.py
+PNG=outputs/closed_loop/datasets/${dataset}_240x320
+MP4=${PNG}_mp4
+TRAIN=outputs/closed_loop/train/$policy
+FINAL=$TRAIN/checkpoints/020000/pretrained_model
+CK=docs/closed_loop_results/$policy/checkpoint
+stage() { echo "$(date -u +%FT%TZ) $*"; }
+
+if [ ! -f "$PNG/expert_recording.json" ]; then
+  stage "recording $PNG"
+  rm -rf "$PNG"
+  $PY scripts/record_expert_dataset.py --root "$PNG" --episodes 200 --height 240 --width 320 "$@"
+fi
+if ! grep -q observation.images.top "$MP4/meta/stats.json" 2>/dev/null; then
+  stage "converting to $MP4"
+  rm -rf "$MP4"
+  $PY $RUN video --dataset "$PNG" --out "$MP4"
+fi
+if [ ! -d "$TRAIN/checkpoints/last" ]; then
+  stage "training $TRAIN from scratch"
+  rm -rf "$TRAIN"
+  $PY $RUN train --arch diffusion --dataset "$MP4" --out "$TRAIN" --steps 20000 --batch-size 16 --lr 1e-4 \
+    --warmup-steps 500 --save-freq 2500
+elif [ ! -f "$FINAL/model.safetensors" ]; then
+  stage "resuming $TRAIN from $(readlink "$TRAIN/checkpoints/last")"
+  $PY $RUN resume --out "$TRAIN"
+fi
+if [ ! -f "$CK/export.json" ]; then
+  stage "exporting $FINAL to $CK"
+  $PY scripts/closed_loop/export_checkpoint.py "$FINAL" "$CK"
+fi
+stage "trained: $CK"
