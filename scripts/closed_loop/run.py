@@ -14,7 +14,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py video --dataset PNG_DIR --out MP4_DIR   # a recorded dataset with the camera as h264 yuv444p mp4
     run.py curve --log DIR.log [DIR.leg2.log ... --resumed-from STEP ...] --log-freq 100 --csv CSV [--plot PNG]
                                    # lerobot-train's loss curve, joined over resumed legs
-    run.py modes --run DIR/sdn_full   # decoy experiment: grounded share among all candidates vs SDN's picks
+    run.py modes --run DIR/sdn_full   # decoy or two-cube run: grounded share among all candidates vs SDN's picks
 
 Every run writes ``run_meta.json`` (argv, wall seconds, host, start time) next to lerobot's outputs.
 Run with MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1.
@@ -50,12 +50,22 @@ from lerobot_sdn.experiments.closed_loop import (
 )
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
-from lerobot_sdn.experiments.decoy import APPROACH_STEPS, step_modes, summarize
+from lerobot_sdn.experiments.aim_modes import (
+    APPROACH_STEPS,
+    DECOY_LABELS,
+    TWO_CUBE_LABELS,
+    point_region,
+    step_modes,
+    summarize,
+)
 from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve
 from lerobot_sdn.reporting.runs import Run, load_run
 from lerobot_sdn.reporting.tables import paired_report
 
-MODES_FILE = "decoy_modes.json"
+MODES_FILES = {"transfer_cube": "decoy_modes.json", "transfer_cube_distractor": "cube_modes.json",
+               "transfer_cube_instruction": "cube_modes.json"}
+"""What ``run.py modes`` writes into the run's folder, per task: the second mode is the decoy region on
+TransferCube, the other cube on the two-cube tasks."""
 
 
 def key_value(text: str) -> tuple[str, str]:
@@ -170,21 +180,28 @@ def evaluate_in_parts(spec: EvalSpec, part_size: int, run: Callable[[list[str], 
         raise SystemExit(f"{error}; remove that part or choose another --out") from None
 
 
-def decoy_modes(run_dir: Path) -> dict:
-    """Modes of an SDN run's recorded candidates (``--sdn record_candidates=true``) on TransferCube: episode ``i``
-    is seed ``--seed + i``, whose cube pose gym-aloha draws from the seed; candidates are unnormalised with the
-    evaluated checkpoint's own postprocessor."""
+def aim_modes(run_dir: Path) -> tuple[str, dict]:
+    """The run's task and the modes of its recorded candidates (``--sdn record_candidates=true``): on TransferCube
+    the cube vs the decoy region, on a two-cube task the episode's target cube vs the other one. Episode ``i`` is
+    seed ``--seed + i``, from which the env draws the objects' poses (and the target, on the instruction task);
+    candidates are unnormalised with the evaluated checkpoint's own postprocessor."""
     import numpy as np
     import torch
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
+    from lerobot_sdn.envs.configs import GYM_TASKS
     from lerobot_sdn.envs.scripted_expert import object_poses
+    from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 
     candidates = run_dir / CANDIDATES_FILE
     if not candidates.exists():
         raise SystemExit(f"{candidates}: no recorded candidates; evaluate with --sdn record_candidates=true")
     seed = int(run_flag(run_dir, "--seed"))
+    task = GYM_TASKS.get(run_flag(run_dir, "--env.task"))
+    if task not in MODES_FILES:
+        raise SystemExit(f"{run_dir}: --env.task={run_flag(run_dir, '--env.task')} has no second mode to classify "
+                         f"against; run.py modes reads runs of {sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)}")
     postprocessor = PolicyProcessorPipeline.from_pretrained(
         run_flag(run_dir, "--policy.path"), config_filename="policy_postprocessor.json",
         to_transition=policy_action_to_transition, to_output=transition_to_policy_action)
@@ -192,12 +209,21 @@ def decoy_modes(run_dir: Path) -> dict:
     def to_env_units(chunks: np.ndarray) -> np.ndarray:
         return postprocessor(torch.from_numpy(chunks)).numpy()
 
-    with open(candidates) as lines:
-        modes = step_modes((json.loads(line) for line in lines), lambda episode: object_poses(
-            "transfer_cube", seed + episode)[:2], to_env_units)
+    lines = (json.loads(line) for line in candidates.read_text().splitlines())
+    if task == "transfer_cube":
+        modes = step_modes(lines, lambda episode: object_poses(task, seed + episode)[:2], to_env_units)
+        labels = DECOY_LABELS
+    else:
+        def cube_xy(episode: int, other: bool) -> np.ndarray:
+            target = target_cube(task, seed + episode)
+            return cube_pose(object_poses(task, seed + episode), other_cube(target) if other else target)[:2]
+
+        modes = step_modes(lines, lambda episode: cube_xy(episode, other=False), to_env_units,
+                           other=lambda episode: point_region(cube_xy(episode, other=True)))
+        labels = TWO_CUBE_LABELS
     if not modes:
         raise SystemExit(f"{candidates}: no replanning step before env step {APPROACH_STEPS} was recorded")
-    return summarize(modes)
+    return task, summarize(modes, labels)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -261,7 +287,7 @@ def main(argv: list[str] | None = None) -> None:
     curve.add_argument("--csv", type=Path, required=True)
     curve.add_argument("--log-freq", type=int, required=True, help="the run's --log_freq (run_meta.json's argv)")
     curve.add_argument("--plot", type=Path, default=None)
-    modes = sub.add_parser("modes", help=f"writes <run>/{MODES_FILE}")
+    modes = sub.add_parser("modes", help=f"writes <run>/{' or '.join(sorted(set(MODES_FILES.values())))}")
     modes.add_argument("--run", type=Path, required=True, help=f"an SDN run's folder (with {CANDIDATES_FILE})")
     args = parser.parse_args(argv)
 
@@ -323,8 +349,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(args.parts)} parts, {overall['n_episodes']} episodes (seeds {overall['parts'][0]['seed']}-"
               f"{overall['parts'][0]['seed'] + overall['n_episodes'] - 1}) -> {args.out}")
     elif args.command == "modes":
-        summary = decoy_modes(args.run)
-        (args.run / MODES_FILE).write_text(json.dumps(summary, indent=2) + "\n")
+        task, summary = aim_modes(args.run)
+        (args.run / MODES_FILES[task]).write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
     else:
         runs = arm_runs(args.out)

@@ -1,11 +1,15 @@
-"""Which mode a candidate chunk belongs to in the decoy experiment: grasping at the cube, or at the decoy region.
+"""Which mode a candidate chunk belongs to: reaching for the task's object, or for the place of a second,
+demonstrated mode.
 
-A policy trained on grounded and decoy demonstrations (``scripted_expert.decoy_target``) has two ways to reach:
-towards the cube, wherever it is, or towards the decoy region, wherever the cube is. A candidate's *aim point*
-is where its right gripper would grasp at the candidate's lowest point (the approach descends monotonically
-until the grasp, so the lowest point is where it is heading, or where it grasps); the candidate is *grounded*
-when that point is nearer, in x and y, to the cube than to the decoy region (its nearest point). An imprecise
-policy aims near neither; the summary says how many candidates aim within ``NEAR_M`` of each.
+Two experiments have such a second mode. In the decoy experiment, a policy trained on grounded and decoy
+demonstrations (``scripted_expert.decoy_target``) reaches towards the cube, wherever it is, or towards the decoy
+region, wherever the cube is. On the two-cube task (:mod:`lerobot_sdn.envs.two_cubes`), a policy trained on
+demonstrations that sometimes hand over the wrong cube reaches for the target cube or for the other one. A
+candidate's *aim point* is where its right gripper would grasp at the candidate's lowest point (the approach
+descends monotonically until the grasp, so the lowest point is where it is heading, or where it grasps); the
+candidate is *grounded* when that point is nearer, in x and y, to the target than to the other mode's place (a
+region: its nearest point; a cube: a region of one point). An imprecise policy aims near neither; the summary
+says how many candidates aim within ``NEAR_M`` of each.
 """
 
 from __future__ import annotations
@@ -23,9 +27,20 @@ APPROACH_STEPS = 150
 over steps 130-170, so until then a candidate's lowest point says where it is going to grasp."""
 
 NEAR_M = 0.05
-"""An aim point this close (in x, y) to the cube or to the decoy region is *near* it. From the second replanning
-step (``NEAR_FROM_STEP``) on, the expert's own chunks aim within 1.2 cm of their target and at least 9.9 cm from
-the other (seeds 0-196), so a candidate near neither is not one of the demonstrated motions."""
+"""An aim point this close (in x, y) to the target or to the other mode's place is *near* it. From the second
+replanning step (``NEAR_FROM_STEP``) on, the expert's own chunks aim within 1.2 cm of their target and at least
+9.9 cm from the other (TransferCube and its decoys, seeds 0-196), so a candidate near neither is not one of the
+demonstrated motions. The two cubes are at least 10 cm apart in y (``two_cubes.BLUE_REGION``), so no aim point
+is near both."""
+
+Region = tuple[tuple[float, float], tuple[float, float]]
+"""An axis-aligned rectangle ``((x_low, x_high), (y_low, y_high))`` in the table's plane (m)."""
+
+DECOY_LABELS = ("cube", "decoy")
+"""Names of the target and of the other mode in the decoy experiment's summary."""
+
+TWO_CUBE_LABELS = ("target", "other_cube")
+"""The same on the two-cube task."""
 
 NEAR_FROM_STEP = 32
 """The first replanning step whose candidates are counted for ``near``: the expert's chunk from step 0 ends before
@@ -40,8 +55,13 @@ def aim_points(chunks: np.ndarray) -> np.ndarray:
     return np.take_along_axis(points, lowest[..., None, None], axis=-2)[..., 0, :]
 
 
-def distance_to_region(xy: np.ndarray, region: tuple[tuple[float, float], tuple[float, float]] = DECOY_REGION
-                       ) -> np.ndarray:
+def point_region(xy: np.ndarray) -> Region:
+    """The region of one point (x, y): a cube's place as a second mode."""
+    x, y = (float(v) for v in xy[:2])
+    return (x, x), (y, y)
+
+
+def distance_to_region(xy: np.ndarray, region: Region = DECOY_REGION) -> np.ndarray:
     """Distance in the plane from points ``(..., 2)`` to the nearest point of an axis-aligned rectangle
     ``((x_low, x_high), (y_low, y_high))`` (0 inside)."""
     (x_low, x_high), (y_low, y_high) = region
@@ -50,10 +70,11 @@ def distance_to_region(xy: np.ndarray, region: tuple[tuple[float, float], tuple[
     return np.hypot(dx, dy)
 
 
-def aim_distances(aims: np.ndarray, cube_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distances in the plane from each aim point ``(..., 3)`` to the cube at ``cube_xy`` ``(2,)`` and to the
-    decoy region."""
-    return np.linalg.norm(aims[..., :2] - np.asarray(cube_xy), axis=-1), distance_to_region(aims[..., :2])
+def aim_distances(aims: np.ndarray, target_xy: np.ndarray, other: Region = DECOY_REGION
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances in the plane from each aim point ``(..., 3)`` to the target at ``target_xy`` ``(2,)`` and to the
+    other mode's place ``other``."""
+    return np.linalg.norm(aims[..., :2] - np.asarray(target_xy), axis=-1), distance_to_region(aims[..., :2], other)
 
 
 @dataclass
@@ -63,21 +84,21 @@ class StepModes:
     Attributes:
         episode: episode index within the run (its seed is the run's ``--seed`` plus this).
         step: the environment step of the replanning call.
-        to_cube: ``(N,)`` per candidate, the distance (m, in x and y) from its aim point to the cube.
-        to_decoy: ``(N,)`` the same to the decoy region.
+        to_target: ``(N,)`` per candidate, the distance (m, in x and y) from its aim point to the target.
+        to_other: ``(N,)`` the same to the other mode's place.
         chosen: the index of the candidate that ran.
     """
 
     episode: int
     step: int
-    to_cube: np.ndarray
-    to_decoy: np.ndarray
+    to_target: np.ndarray
+    to_other: np.ndarray
     chosen: int
 
     @property
     def grounded(self) -> np.ndarray:
-        """``(N,)`` whether each candidate aims nearer to the cube than to the decoy region."""
-        return self.to_cube < self.to_decoy
+        """``(N,)`` whether each candidate aims nearer to the target than to the other mode's place."""
+        return self.to_target < self.to_other
 
     @property
     def share_all(self) -> float:
@@ -89,14 +110,14 @@ class StepModes:
         return bool(self.grounded[self.chosen])
 
 
-def summarize(steps: list[StepModes]) -> dict[str, float | int]:
+def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) -> dict[str, float | int]:
     """Grounded shares over the approach steps: among all candidates, among the picks, per step and averaged
     per episode first (episodes weigh equally, whatever their number of steps), with the per-episode paired
     difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode),
     both shares at each replanning step (``by_step``: the first step is where a mode is committed to), and how
-    precise the aims are: the shares of all candidates, and of the picks, aiming within ``NEAR_M`` of the cube,
-    of the decoy region, or of neither (``near``, pooled over the steps from ``NEAR_FROM_STEP``; per step in
-    ``by_step``)."""
+    precise the aims are: the shares of all candidates, and of the picks, aiming within ``NEAR_M`` of the target,
+    of the other mode's place, or of neither (``near``, keyed by ``labels`` and ``neither``, pooled over the steps
+    from ``NEAR_FROM_STEP``; per step in ``by_step``)."""
     steps = [s for s in steps if s.step < APPROACH_STEPS]
     episodes = sorted({s.episode for s in steps})
     per_episode = np.array([[np.mean([s.share_all for s in steps if s.episode == e]),
@@ -115,44 +136,49 @@ def summarize(steps: list[StepModes]) -> dict[str, float | int]:
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
-        "near": {"all": near_shares(counted_for_near, picked=False),
-                 "picked": near_shares(counted_for_near, picked=True)},
+        "near": {"all": near_shares(counted_for_near, picked=False, labels=labels),
+                 "picked": near_shares(counted_for_near, picked=True, labels=labels)},
         "by_step": [{"step": step, "steps": len(group), "share_all": float(np.mean([s.share_all for s in group])),
                      "share_picked": float(np.mean([s.chosen_grounded for s in group])),
-                     "near_all": near_shares(group, picked=False)}
+                     "near_all": near_shares(group, picked=False, labels=labels)}
                     for step, group in by_step.items()],
     }
 
 
-def near_shares(steps: list[StepModes], picked: bool) -> dict[str, float] | None:
-    """Shares of the candidates of ``steps`` (only the picks when ``picked``) aiming within ``NEAR_M`` of the cube,
-    of the decoy region, and of neither (a candidate can be near both); ``None`` without steps."""
+def near_shares(steps: list[StepModes], picked: bool, labels: tuple[str, str] = DECOY_LABELS
+                ) -> dict[str, float] | None:
+    """Shares of the candidates of ``steps`` (only the picks when ``picked``) aiming within ``NEAR_M`` of the
+    target, of the other mode's place, and of neither, keyed by ``labels`` and ``neither`` (a candidate can be near
+    both of a decoy experiment's); ``None`` without steps."""
     if not steps:
         return None
-    to_cube = np.concatenate([s.to_cube[[s.chosen]] if picked else s.to_cube for s in steps])
-    to_decoy = np.concatenate([s.to_decoy[[s.chosen]] if picked else s.to_decoy for s in steps])
-    return {"cube": float(np.mean(to_cube < NEAR_M)), "decoy": float(np.mean(to_decoy < NEAR_M)),
-            "neither": float(np.mean((to_cube >= NEAR_M) & (to_decoy >= NEAR_M)))}
+    to_target = np.concatenate([s.to_target[[s.chosen]] if picked else s.to_target for s in steps])
+    to_other = np.concatenate([s.to_other[[s.chosen]] if picked else s.to_other for s in steps])
+    return {labels[0]: float(np.mean(to_target < NEAR_M)), labels[1]: float(np.mean(to_other < NEAR_M)),
+            "neither": float(np.mean((to_target >= NEAR_M) & (to_other >= NEAR_M)))}
 
 
 def step_modes(
     lines: Iterable[dict],
-    cube_xy: Callable[[int], np.ndarray],
+    target_xy: Callable[[int], np.ndarray],
     to_env_units: Callable[[np.ndarray], np.ndarray],
+    other: Callable[[int], Region] = lambda episode: DECOY_REGION,
 ) -> list[StepModes]:
     """The modes of the recorded replanning steps before ``APPROACH_STEPS``.
 
     Args:
         lines: ``sdn_candidates.jsonl`` records (``--policy.sdn.record_candidates=true``), each with
             ``episode_ix``, ``step``, ``chosen`` and ``positives`` (N, L, D) in the policy's normalised output space.
-        cube_xy: the cube's initial (x, y) of an episode, from its index.
+        target_xy: the target's initial (x, y) of an episode, from its index.
         to_env_units: the policy's postprocessor on an ``(N, L, D)`` array (normalised -> joint targets).
+        other: the other mode's place in an episode, from its index (default: the decoy region).
     """
     modes = []
     for line in lines:
         if line["step"] >= APPROACH_STEPS:
             continue
+        episode = line["episode_ix"]
         chunks = to_env_units(np.asarray(line["positives"], dtype=np.float32))
-        to_cube, to_decoy = aim_distances(aim_points(chunks), cube_xy(line["episode_ix"]))
-        modes.append(StepModes(line["episode_ix"], line["step"], to_cube, to_decoy, int(line["chosen"])))
+        to_target, to_other = aim_distances(aim_points(chunks), target_xy(episode), other(episode))
+        modes.append(StepModes(episode, line["step"], to_target, to_other, int(line["chosen"])))
     return modes

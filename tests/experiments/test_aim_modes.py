@@ -1,4 +1,5 @@
-"""Decoy-experiment mode classification: by hand, and on the expert's own grounded and decoy demonstrations."""
+"""Mode classification of candidate chunks (decoy experiment, two-cube task): by hand, and on the expert's own
+grounded, decoy and wrong-cube demonstrations."""
 
 import json
 import os
@@ -10,13 +11,15 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, object_poses
-from lerobot_sdn.experiments.decoy import (
+from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, object_poses, planned_poses
+from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
+from lerobot_sdn.experiments.aim_modes import (
     NEAR_M,
     StepModes,
     aim_distances,
     aim_points,
     distance_to_region,
+    point_region,
     summarize,
 )
 
@@ -27,6 +30,9 @@ def test_distance_to_the_region_by_hand():
     region = ((0.0, 0.2), (0.7, 0.8))
     points = np.array([[0.1, 0.75], [0.1, 0.5], [0.5, 0.9], [-0.3, 0.75]])
     np.testing.assert_allclose(distance_to_region(points, region), [0.0, 0.2, np.hypot(0.3, 0.1), 0.3])
+    # a cube's place is a region of one point: the distance is the plain one
+    np.testing.assert_allclose(distance_to_region(points, point_region(np.array([0.1, 0.5, 0.05]))),
+                               [0.25, 0.0, np.hypot(0.4, 0.4), np.hypot(0.4, 0.25)])
 
 
 @pytest.mark.parametrize("seed", [3, 8])
@@ -48,12 +54,32 @@ def test_expert_chunks_are_classified_by_what_they_aim_at(seed):
     np.testing.assert_allclose(grasp, object_poses("transfer_cube", seed)[:3] + [0, 0, -0.015], atol=0.01)
 
 
-def modes(episode: int, step: int, to_cube: list[float], to_decoy: list[float], chosen: int) -> StepModes:
-    return StepModes(episode, step, np.array(to_cube), np.array(to_decoy), chosen)
+@pytest.mark.parametrize(("task", "seed"), [("transfer_cube_distractor", 3), ("transfer_cube_instruction", 3),
+                                            ("transfer_cube_instruction", 4)])  # blue, red target
+def test_expert_chunks_on_two_cubes_are_classified_by_the_cube_they_aim_at(task, seed):
+    """The expert handing over the episode's target cube, and its twin handing over the other cube (the
+    contaminated demonstrations): every approach chunk is classified by its cube, and from the second replanning
+    step it aims within NEAR_M of its own cube and beyond NEAR_M of the other."""
+    target = target_cube(task, seed)
+    poses = object_poses(task, seed)
+    target_xy, other_xy = cube_pose(poses, target)[:2], cube_pose(poses, other_cube(target))[:2]
+    right = joint_trajectory(task, seed)
+    wrong = joint_trajectory(task, seed, plan_poses=planned_poses(task, seed, cube=other_cube(target)))
+    starts = range(0, 150, 32)
+    for actions, expected in ((right, True), (wrong, False)):
+        chunks = np.stack([actions[t : t + 64] for t in starts])
+        to_target, to_other = aim_distances(aim_points(chunks), target_xy, point_region(other_xy))
+        assert StepModes(0, 0, to_target, to_other, chosen=0).grounded.tolist() == [expected] * len(starts)
+        near, far = (to_target[1:], to_other[1:]) if expected else (to_other[1:], to_target[1:])
+        assert (near < NEAR_M).all() and (far > NEAR_M).all()
+
+
+def modes(episode: int, step: int, to_target: list[float], to_other: list[float], chosen: int) -> StepModes:
+    return StepModes(episode, step, np.array(to_target), np.array(to_other), chosen)
 
 
 def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
-    steps = [  # grounded = to_cube < to_decoy; near = under 0.05 m
+    steps = [  # grounded = to_target < to_other; near = under 0.05 m
         modes(0, 0, [0.01, 0.20, 0.30, 0.20], [0.30, 0.10, 0.02, 0.15], chosen=0),  # all 0.25, picked 1
         modes(0, 32, [0.01, 0.10, 0.30, 0.20], [0.30, 0.20, 0.10, 0.10], chosen=2),  # all 0.5, picked 0
         modes(0, 200, [0.01, 0.01, 0.01, 0.01], [0.30, 0.30, 0.30, 0.30], chosen=0),  # after the approach: left out
@@ -80,11 +106,26 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
          "near_all": {"cube": 0.25, "decoy": 0.0, "neither": 0.75}},
     ]
     assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval
+    # the two-cube task's names for the same shares
+    assert summarize(steps, ("target", "other_cube"))["near"]["all"] == {"target": 0.25, "other_cube": 0.0,
+                                                                       "neither": 0.75}
 
 
-def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path):
+def second_mode(task: str, seed: int) -> np.ndarray:
+    """The expert's motion towards the other mode's place: the decoy region, or the cube that is not the target."""
+    if task == "transfer_cube":
+        return joint_trajectory(task, seed, plan_poses=decoy_target(seed))
+    return joint_trajectory(task, seed, plan_poses=planned_poses(task, seed, cube=other_cube(target_cube(task, seed))))
+
+
+@pytest.mark.parametrize(("gym_id", "task", "written"), [
+    ("AlohaTransferCube-v0", "transfer_cube", "decoy_modes.json"),
+    ("AlohaTransferCubeInstruction-v0", "transfer_cube_instruction", "cube_modes.json"),
+])
+def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path, gym_id, task, written):
     """``run.py modes`` on a hand-made run: the committed checkpoint's postprocessor turns the recorded normalised
-    candidates back into joint targets, the episode's seed (--seed + episode) gives the cube."""
+    candidates back into joint targets, the episode's seed (--seed + episode) gives the objects (and, on the
+    instruction task, which cube is the target: seeds 3 and 8 name different cubes)."""
     checkpoint = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
     stats = load_file(checkpoint / "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
     low, high = stats["action.min"].numpy(), stats["action.max"].numpy()
@@ -93,26 +134,26 @@ def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path):
         return 2 * (chunk - low) / (high - low) - 1
 
     run_seed, lines = 3, []
-    picks = {0: [0, 0, 0, 0, 0, 0], 5: [1, 0, 0, 0, 0, 1]}  # episode 5 (seed 8) picks a decoy at steps 0 and 160
+    picks = {0: [0, 0, 0, 0, 0, 0], 5: [1, 0, 0, 0, 0, 1]}  # episode 5 (seed 8) picks the other mode at 0 and 160
     for episode, chosen in picks.items():
         seed = run_seed + episode
-        real = joint_trajectory("transfer_cube", seed)
-        decoy = joint_trajectory("transfer_cube", seed, plan_poses=decoy_target(seed))
+        real, other = joint_trajectory(task, seed), second_mode(task, seed)
         for step, pick in zip((0, 32, 64, 96, 128, 160), chosen):
-            chunks = [normalised(actions[step : step + 64]) for actions in (real, decoy, decoy, real)]
+            chunks = [normalised(actions[step : step + 64]) for actions in (real, other, other, real)]
             lines.append({"task_group": "aloha", "task_id": 0, "episode_ix": episode, "step": step, "chosen": pick,
                           "positives": np.stack(chunks).round(5).tolist()})
     run_dir = tmp_path / "sdn_full"
     run_dir.mkdir()
     (run_dir / "sdn_candidates.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
-    argv = ["lerobot-eval", f"--policy.path={checkpoint}", f"--seed={run_seed}", "--eval.n_episodes=6"]
+    argv = ["lerobot-eval", f"--policy.path={checkpoint}", f"--env.task={gym_id}", f"--seed={run_seed}",
+            "--eval.n_episodes=6"]
     (run_dir / "run_meta.json").write_text(json.dumps({"argv": argv}))
 
     done = subprocess.run([sys.executable, str(RUN), "modes", "--run", str(run_dir)], capture_output=True,
                           text=True, env={**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
-    summary = json.loads((run_dir / "decoy_modes.json").read_text())
-    # step 160 is after the approach; half the candidates aim at the cube; picks: 5/5 and 4/5 grounded
+    summary = json.loads((run_dir / written).read_text())
+    # step 160 is after the approach; half the candidates aim at the target; picks: 5/5 and 4/5 grounded
     assert summary["episodes"] == 2 and summary["steps"] == 10 and summary["candidates"] == 40
     assert summary["share_all_episodes"] == pytest.approx(0.5)
     assert summary["share_picked_episodes"] == pytest.approx(0.9)
@@ -126,3 +167,15 @@ def test_run_modes_without_recorded_candidates_says_how_to_record(tmp_path):
     assert done.returncode == 1
     assert done.stderr.strip().splitlines()[-1] == (
         f"{tmp_path}/sdn_candidates.jsonl: no recorded candidates; evaluate with --sdn record_candidates=true")
+
+
+def test_run_modes_on_a_task_without_a_second_mode_says_which_tasks_it_reads(tmp_path):
+    argv = ["lerobot-eval", "--seed=3", "--env.task=AlohaInsertion-v0", "--policy.path=unused"]
+    (tmp_path / "run_meta.json").write_text(json.dumps({"argv": argv}))
+    (tmp_path / "sdn_candidates.jsonl").write_text("")
+    done = subprocess.run([sys.executable, str(RUN), "modes", "--run", str(tmp_path)], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines()[-1] == (
+        f"{tmp_path}: --env.task=AlohaInsertion-v0 has no second mode to classify against; run.py modes reads runs "
+        "of ['AlohaTransferCube-v0', 'AlohaTransferCubeDistractor-v0', 'AlohaTransferCubeInstruction-v0']")
