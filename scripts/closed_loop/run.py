@@ -5,6 +5,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py train --dataset DIR --out DIR --arch diffusion [--steps N] [--batch-size B] [--lr 1e-4]
     run.py train --dataset DIR --out DIR --arch smolvla --vlm DIR [--init-checkpoint DIR --lr 1e-4]
     run.py eval --checkpoint DIR --out DIR [--conditions base sdn_full ...] [--n-episodes 50] [--seed 1000]
+                [--task AlohaTransferCubeDistractor-v0]   # default AlohaTransferCube-v0
                 [--sdn corruption=state --sdn num_samples=8 ...] [--policy num_inference_steps=50 ...]
                 [--env light_shift=2 ...]   # --env.KEY=VALUE for every condition: a shifted scene
                 [--part-size 50]   # in parts of 50 seeds (DIR/parts/), merged; run it again to go on after a kill
@@ -48,6 +49,7 @@ from lerobot_sdn.experiments.closed_loop import (
     video_command,
     with_dropped_stats,
 )
+from lerobot_sdn.envs.configs import GYM_TASKS
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.aim_modes import (
@@ -190,7 +192,6 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
-    from lerobot_sdn.envs.configs import GYM_TASKS
     from lerobot_sdn.envs.scripted_expert import object_poses
     from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 
@@ -265,6 +266,8 @@ def main(argv: list[str] | None = None) -> None:
     evaluate.add_argument("--env", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                           help="--env.KEY=VALUE for every condition (light_shift=2, table_shift=3; default: the "
                                "env's, the training scene)")
+    evaluate.add_argument("--task", default=EvalSpec.task, choices=sorted(GYM_TASKS),
+                          help="the env's task (e.g. the two-cube AlohaTransferCubeDistractor-v0)")
     evaluate.add_argument("--env-type", default=EvalSpec.env_type, choices=["aloha_fast", "aloha_fast_sdn"],
                           help="aloha_fast_sdn also renders the objects' masks (--sdn masking.source=simulator)")
     evaluate.add_argument("--sdn", action="append", default=[], type=key_value, metavar="KEY=VALUE",
@@ -320,9 +323,10 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--height/--width: {args.checkpoint} was trained on a {height}x{width} camera, got "
                          f"{args.height or height}x{args.width or width}; leave them out to use the checkpoint's")
         for condition in args.conditions:
-            spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, n_episodes=args.n_episodes,
-                            seed=args.seed, batch_size=args.batch_size, sdn_flags=sdn_flags, env_type=args.env_type,
-                            env_flags=dict(args.env), policy_flags=policy_flags, height=height, width=width)
+            spec = EvalSpec(args.checkpoint, args.out / condition, condition=condition, task=args.task,
+                            n_episodes=args.n_episodes, seed=args.seed, batch_size=args.batch_size,
+                            sdn_flags=sdn_flags, env_type=args.env_type, env_flags=dict(args.env),
+                            policy_flags=policy_flags, height=height, width=width)
             if args.part_size is None:
                 print(f"{condition}: {run_logged(eval_command(spec), spec.output_dir):.0f} s", flush=True)
             else:

@@ -390,3 +390,26 @@ def test_an_evaluation_in_parts_goes_on_where_a_killed_one_stopped_and_keeps_onl
         runner.evaluate_in_parts(other, 2, fake_lerobot_eval)
     with pytest.raises(ValueError, match="part size must be at least 1 episode, got 0"):
         part_specs(spec, 0)
+
+
+def test_the_task_flag_reaches_every_arms_lerobot_eval_and_is_the_single_task_flag(monkeypatch, tmp_path):
+    runner = load_runner()
+    committed = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
+    evaluated = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(spec, part_size):
+        evaluated.append(eval_command(spec))
+        if len(evaluated) == 2:
+            raise Stop
+
+    monkeypatch.setattr(runner, "evaluate_in_parts", capture)
+    with pytest.raises(Stop):
+        runner.main(["eval", "--checkpoint", str(committed), "--out", str(tmp_path), "--part-size", "25",
+                     "--conditions", "base", "sdn_full", "--task", "AlohaTransferCubeDistractor-v0"])
+    for argv in evaluated:
+        assert [arg for arg in argv if arg.startswith("--env.task=")] == ["--env.task=AlohaTransferCubeDistractor-v0"]
+    with pytest.raises(SystemExit):
+        runner.main(["eval", "--checkpoint", str(committed), "--out", str(tmp_path), "--task", "Pong-v0"])
