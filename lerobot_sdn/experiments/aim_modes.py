@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import ttest_1samp
 
 from lerobot_sdn.envs.kinematics import right_grasp_points
 from lerobot_sdn.envs.scripted_expert import DECOY_REGION
@@ -113,7 +114,8 @@ class StepModes:
 def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) -> dict[str, float | int]:
     """Grounded shares over the approach steps: among all candidates, among the picks, per step and averaged
     per episode first (episodes weigh equally, whatever their number of steps), with the per-episode paired
-    difference picks - all and its 95% interval (normal approximation over episodes; ``None`` from one episode),
+    difference picks - all with its 95% interval (normal approximation over episodes) and the two-sided p of a
+    one-sample t-test against 0 (both ``None`` from one episode),
     both shares at each replanning step (``by_step``: the first step is where a mode is committed to), and how
     precise the aims are: the shares of all candidates, and of the picks, aiming within ``NEAR_M`` of the target,
     of the other mode's place, or of neither (``near``, keyed by ``labels`` and ``neither``, pooled over the steps
@@ -124,6 +126,10 @@ def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) ->
                              np.mean([s.chosen_grounded for s in steps if s.episode == e])] for e in episodes])
     diffs = per_episode[:, 1] - per_episode[:, 0]
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(len(diffs)) if len(diffs) > 1 else None
+    p_value = None
+    if len(diffs) > 1:  # a one-sample t-test of the shift against 0; without spread it is exact
+        spread = diffs.std(ddof=1) > 0
+        p_value = float(ttest_1samp(diffs, 0.0).pvalue) if spread else float(diffs.mean() == 0)
     by_step = {step: [s for s in steps if s.step == step] for step in sorted({s.step for s in steps})}
     counted_for_near = [s for s in steps if s.step >= NEAR_FROM_STEP]
     return {
@@ -136,6 +142,7 @@ def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) ->
         "share_picked_episodes": float(per_episode[:, 1].mean()),
         "picked_minus_all": float(diffs.mean()),
         "picked_minus_all_ci95": None if half is None else (float(diffs.mean() - half), float(diffs.mean() + half)),
+        "picked_minus_all_p": p_value,
         "near": {"all": near_shares(counted_for_near, picked=False, labels=labels),
                  "picked": near_shares(counted_for_near, picked=True, labels=labels)},
         "by_step": [{"step": step, "steps": len(group), "share_all": float(np.mean([s.share_all for s in group])),

@@ -70,8 +70,10 @@ class SuccessPairs:
         return minimum_detectable_difference(self.pairs, self.discordance, power, alpha)
 
 
-def success_pairs(arm: Run, reference: Run) -> SuccessPairs:
-    treated, base = paired_values(arm, reference, "success")
+def success_pairs(arm: Run, reference: Run, outcome: str = "success") -> SuccessPairs:
+    """The pairs of a yes/no per-episode ``outcome`` (``success``; ``wrong_object`` on the two-cube tasks, where
+    "won" is then the arm's extra wrong objects)."""
+    treated, base = paired_values(arm, reference, outcome)
     won = sum(t > b for t, b in zip(treated, base))
     lost = sum(b > t for t, b in zip(treated, base))
     return SuccessPairs(len(base), won, lost, paired_difference(treated, base) if len(base) >= 2 else None)

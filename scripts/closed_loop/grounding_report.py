@@ -16,10 +16,9 @@ import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.runs import Run, load_run
+from lerobot_sdn.reporting.protocol import ALPHA, above, complete_run, holm, success_line
+from lerobot_sdn.reporting.runs import Run
 from lerobot_sdn.reporting.tables import paired_report
-
-ALPHA = 0.05
 
 ARMS = {  # arm -> (results folder, episodes), the protocol's section 3
     "sdn_full_ddim50": ("dp_tc200_s40000", 300),
@@ -46,37 +45,9 @@ QUESTIONS = {  # question -> (its arms, the reference of its table)
 }
 
 
-def complete_run(results: Path, arm: str) -> Run | None:
+def complete_arm(results: Path, arm: str) -> Run | None:
     folder, episodes = ARMS[arm]
-    path = results / folder / arm
-    if not (path / "eval_info.json").is_file():
-        return None
-    run = load_run(path, label=arm)
-    return run if run.overall["n_episodes"] == episodes else None
-
-
-def holm(p_values: list[float]) -> list[float]:
-    """Holm-adjusted p-values, in the order given."""
-    order = sorted(range(len(p_values)), key=lambda i: p_values[i])
-    adjusted, running = [0.0] * len(p_values), 0.0
-    for rank, i in enumerate(order):
-        running = max(running, min(1.0, (len(p_values) - rank) * p_values[i]))
-        adjusted[i] = running
-    return adjusted
-
-
-def test_line(arm: Run, reference: Run, p: float | None = None) -> str:
-    pairs = success_pairs(arm, reference)
-    mean, low, high = (100 * v for v in pairs.difference)
-    p_text = f"p = {pairs.p_value:.3g}" + ("" if p is None else f", Holm-adjusted p = {p:.3g}")
-    return (f"{arm.label} vs {reference.label}: {mean:+.1f} points [{low:+.1f}, {high:+.1f}], seeds +{pairs.won}/"
-            f"-{pairs.lost} of {pairs.pairs}, exact McNemar {p_text}")
-
-
-def above(arm: Run, reference: Run, p: float | None = None) -> bool:
-    """``arm`` succeeds more than ``reference``, significantly at ALPHA (on ``p`` when given)."""
-    pairs = success_pairs(arm, reference)
-    return pairs.won > pairs.lost and (pairs.p_value if p is None else p) < ALPHA
+    return complete_run(results / folder / arm, episodes, arm)
 
 
 def reading(question: str, runs: dict[str, Run]) -> list[str]:
@@ -86,7 +57,7 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
         verdict = ("stage 1 adds success to stage 2 at 50 steps" if above(full, smooth) else
                    "stage 2 beats both stages at 50 steps" if above(smooth, full) else
                    "no difference detected at this sample size (the interval says how large one could be)")
-        return [f"Primary A: {test_line(full, smooth)}. Reading: {verdict}."]
+        return [f"Primary A: {success_line(full, smooth)}. Reading: {verdict}."]
     if question.startswith("B."):
         real, sham, base = runs["sdn_grounding"], runs["sdn_grounding_sham"], runs["base"]
         if above(real, sham):
@@ -95,7 +66,7 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
             verdict = "stage 1's gain at 10 steps is not object grounding (the sham does it too, above base)"
         else:
             verdict = "inconclusive at this sample size"
-        return [f"Primary B: {test_line(real, sham)}.", f"Sham vs base: {test_line(sham, base)}.",
+        return [f"Primary B: {success_line(real, sham)}.", f"Sham vs base: {success_line(sham, base)}.",
                 f"Reading: {verdict}."]
     if question.startswith("C."):
         real, base = runs["sdn_grounding"], runs["base"]
@@ -104,7 +75,7 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
         adjusted = holm([pairs.p_value for pairs in versus_real])
         lines = []
         for control, pairs, p in zip(controls, versus_real, adjusted, strict=True):
-            lines.append(f"{test_line(control, real, p)}; vs base: {test_line(control, base)}.")
+            lines.append(f"{success_line(control, real, p)}; vs base: {success_line(control, base)}.")
             below = pairs.lost > pairs.won and p < ALPHA
             if not below and above(control, base):
                 lines.append(f"Reading for {control.label}: stage 1's gain is reproducible without object information.")
@@ -121,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     sections = []
     for question, (arms, reference) in QUESTIONS.items():
-        runs = {arm: complete_run(args.results, arm) for arm in arms}
+        runs = {arm: complete_arm(args.results, arm) for arm in arms}
         missing = [arm for arm, run in runs.items() if run is None]
         if missing:
             sections.append(f"## {question}\n\nnot ready: {', '.join(missing)} incomplete or not merged\n")

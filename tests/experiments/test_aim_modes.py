@@ -95,6 +95,8 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     assert summary["picked_minus_all"] == pytest.approx(diffs.mean())
     half = 1.96 * diffs.std(ddof=1) / np.sqrt(2)
     assert summary["picked_minus_all_ci95"] == pytest.approx((diffs.mean() - half, diffs.mean() + half))
+    # t = mean / (sd / sqrt 2) = 1.4 on one degree of freedom, a Cauchy law: p = 1 - 2 atan(1.4) / pi
+    assert summary["picked_minus_all_p"] == pytest.approx(1 - 2 * np.arctan(1.4) / np.pi)
     # near (< 0.05 m), from step 32 on: one step, cube 0.01, decoy none; its pick (0.30, 0.10) is near neither
     assert summary["near"] == {"all": {"cube": 0.25, "decoy": 0.0, "neither": 0.75},
                                "picked": {"cube": 0.0, "decoy": 0.0, "neither": 1.0}}
@@ -105,7 +107,8 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
         {"step": 32, "steps": 1, "share_all": pytest.approx(0.5), "share_picked": pytest.approx(0.0),
          "near_all": {"cube": 0.25, "decoy": 0.0, "neither": 0.75}},
     ]
-    assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval
+    assert summarize(steps[:2])["picked_minus_all_ci95"] is None  # one episode: no interval, no test
+    assert summarize(steps[:2])["picked_minus_all_p"] is None
     # the two-cube task's names for the same shares
     assert summarize(steps, ("target", "other_cube"))["near"]["all"] == {"target": 0.25, "other_cube": 0.0,
                                                                        "neither": 0.75}

@@ -20,9 +20,12 @@ def report():
     return module
 
 
-def write_arm(results: Path, folder: str, arm: str, successes: list[bool]) -> None:
+def write_arm(results: Path, folder: str, arm: str, successes: list[bool],
+              wrong_objects: list[bool] | None = None) -> None:
+    """A merged arm as run.py merge writes it: per-episode success (and wrong_object on a two-cube task)."""
+    wrong_objects = wrong_objects or [None] * len(successes)
     episodes = [EpisodeMetrics(n_steps=10, jerk_rms=0.1, jerk_rms_per_s3=None, atv=0.1, atv_per_s=None,
-                               success=s) for s in successes]
+                               success=s, wrong_object=w) for s, w in zip(successes, wrong_objects, strict=True)]
     overall = aggregate(episodes, None)
     overall["run"] = {"policy_type": "diffusion", "method": "sdn", "num_candidates": 8, "adaptive": False}
     metrics = {"successes": successes, "max_rewards": [4.0 * s for s in successes],

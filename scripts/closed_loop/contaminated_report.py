@@ -1,0 +1,124 @@
+#!/usr/bin/env python
+"""Issue #23's contaminated-demonstrations tests (docs/closed_loop_protocol_contaminated.md, section 7), once every
+arm is complete: the two primaries with Holm's adjustment and the readings fixed in advance, then the secondary
+tables.
+
+    python scripts/closed_loop/contaminated_report.py [--results docs/closed_loop_results] [--out REPORT.md]
+
+Each arm is the merged folder ``dp_tcd200_wrong30_s70000/<arm>`` (``run.py merge`` of its parts); the SDN arms also
+hold their ``cube_modes.json`` (``run.py modes``). While an arm or a mode summary is missing, or an arm has another
+number of episodes than the protocol's, the report says what is not ready and analyses nothing (the stopping
+rule).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from lerobot_sdn.reporting.paired import success_pairs
+from lerobot_sdn.reporting.protocol import ALPHA, complete_run, holm, success_line
+from lerobot_sdn.reporting.runs import Run
+from lerobot_sdn.reporting.statistics import wilson_interval
+from lerobot_sdn.reporting.tables import paired_report
+
+FOLDER = "dp_tcd200_wrong30_s70000"
+ARMS = {"base": 200, "sdn_full": 200, "sdn_grounding": 200, "sdn_smoothness": 200, "masked_input": 100}
+"""Arm -> episodes (the protocol's section 5)."""
+
+MODED_ARMS = ("sdn_grounding", "sdn_full", "sdn_smoothness")
+MODES_FILE = "cube_modes.json"
+
+
+def shift_line(arm: str, modes: dict) -> str:
+    low, high = modes["picked_minus_all_ci95"]
+    return (f"{arm}: target share {modes['share_picked_episodes']:.3f} among the picks vs "
+            f"{modes['share_all_episodes']:.3f} among all candidates, shift {modes['picked_minus_all']:+.3f} "
+            f"[{low:+.3f}, {high:+.3f}] over {modes['episodes']} episodes, t-test p = {modes['picked_minus_all_p']:.3g}")
+
+
+def primaries(runs: dict[str, Run], modes: dict[str, dict]) -> list[str]:
+    """The two primary tests, Holm-adjusted together, with the readings the protocol fixed."""
+    shift = modes["sdn_grounding"]
+    success = success_pairs(runs["sdn_full"], runs["sdn_smoothness"])
+    p_shift, p_success = holm([shift["picked_minus_all_p"], success.p_value])
+    low, high = shift["picked_minus_all_ci95"]
+    if low > 0:
+        verdict = "stage 1 picks the target's mode more often than the candidates offer it"
+    elif high < 0:
+        verdict = "stage 1 picks the target's mode less often than the candidates offer it"
+    else:
+        verdict = "no shift of the picks towards either cube is detected"
+    if success.won > success.lost and p_success < ALPHA:
+        added = "stage 1 adds success to stage 2"
+    elif success.lost > success.won and p_success < ALPHA:
+        added = "stage 2 alone succeeds more than both stages"
+    else:
+        added = "no difference in success detected at this sample size (the interval says how large one could be)"
+    return [f"Primary 1: {shift_line('sdn_grounding', shift)}, Holm-adjusted p = {p_shift:.3g}. Reading: {verdict}.",
+            f"Primary 2: {success_line(runs['sdn_full'], runs['sdn_smoothness'], p_success)}. Reading: {added}."]
+
+
+def wrong_object_lines(runs: dict[str, Run]) -> list[str]:
+    lines = []
+    for arm, run in runs.items():
+        flags = [bool(row["wrong_object"]) for row in run.episodes if row.get("wrong_object") is not None]
+        low, high = wilson_interval(sum(flags), len(flags))
+        line = f"{arm}: wrong object {sum(flags)}/{len(flags)}, {100 * sum(flags) / len(flags):.1f}% " \
+               f"[{100 * low:.1f}, {100 * high:.1f}]"
+        if arm != "base":
+            pairs = success_pairs(run, runs["base"], outcome="wrong_object")
+            line += f"; vs base +{pairs.won}/-{pairs.lost} of {pairs.pairs} seeds, exact McNemar p = {pairs.p_value:.3g}"
+        lines.append(line)
+    return lines
+
+
+def near_table(modes: dict[str, dict]) -> list[str]:
+    rows = ["| arm | candidates near target / other cube / neither | picks near target / other cube / neither |",
+            "|---|---|---|"]
+    for arm, summary in modes.items():
+        cells = [" / ".join(f"{summary['near'][who][k]:.3f}" for k in ("target", "other_cube", "neither"))
+                 for who in ("all", "picked")]
+        rows.append(f"| {arm} | {cells[0]} | {cells[1]} |")
+    return rows
+
+
+def report(results: Path) -> str:
+    folder = results / FOLDER
+    runs = {arm: complete_run(folder / arm, episodes, arm) for arm, episodes in ARMS.items()}
+    modes = {arm: json.loads((folder / arm / MODES_FILE).read_text()) for arm in MODED_ARMS
+             if (folder / arm / MODES_FILE).is_file()}
+    missing = [arm for arm, run in runs.items() if run is None]
+    missing += [f"{arm}/{MODES_FILE}" for arm in MODED_ARMS if arm not in modes]
+    if missing:
+        return f"not ready: {', '.join(missing)} incomplete or not merged\n"
+    base = runs["base"]
+    compared = [run for arm, run in runs.items() if arm != "masked_input"]
+    sections = [
+        "## Primary tests (Holm-adjusted together)", "", *primaries(runs, modes), "",
+        "## Where the candidates aim (secondary)", "", *(shift_line(arm, modes[arm]) for arm in MODED_ARMS[1:]), "",
+        *near_table(modes), "",
+        "## Every arm paired with the policy alone", "", paired_report(compared, base), "",
+        "## Wrong object", "", *wrong_object_lines({arm: runs[arm] for arm in ARMS if arm != "masked_input"}), "",
+        "## Does the policy look at the target cube? (seeds 70000-70099)", "",
+        paired_report([base, runs["masked_input"]], base), "", success_line(runs["masked_input"], base) + ".",
+    ]
+    return "\n".join(sections) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", type=Path, default=Path("docs/closed_loop_results"))
+    parser.add_argument("--out", type=Path, default=None, help="also write the report here")
+    args = parser.parse_args(argv)
+    text = report(args.results)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
