@@ -9,7 +9,7 @@ import torch
 torch.set_num_threads(1)  # two threads thrash on the 2-core CI/dev machines
 
 _SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
-for _path in (_SCRIPTS, _SCRIPTS / "offline_tiny"):
+for _path in (_SCRIPTS, _SCRIPTS / "closed_loop", _SCRIPTS / "offline_tiny"):
     if str(_path) not in sys.path:
         sys.path.append(str(_path))
 

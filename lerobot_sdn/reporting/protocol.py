@@ -1,9 +1,11 @@
 """What the reports of pre-registered protocols share: loading an arm only once it has the protocol's number of
-episodes (the stopping rule), Holm's adjustment, and a paired success test as one line and as a verdict."""
+episodes (the stopping rule), Holm's adjustment, a paired success test as one line and as a verdict, and the
+command line of a report script."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import argparse
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
@@ -46,3 +48,17 @@ def above(arm: Run, reference: Run, p: float | None = None) -> bool:
     """``arm`` succeeds more than ``reference``, significantly at ALPHA (on ``p`` when given)."""
     pairs = success_pairs(arm, reference)
     return pairs.won > pairs.lost and (pairs.p_value if p is None else p) < ALPHA
+
+
+def report_main(report: Callable[[Path], str], description: str, argv: list[str] | None = None) -> int:
+    """A report script's command line: ``report`` of ``--results`` (default ``docs/closed_loop_results``), printed
+    and, with ``--out``, written."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", type=Path, default=Path("docs/closed_loop_results"))
+    parser.add_argument("--out", type=Path, default=None, help="also write the report here")
+    args = parser.parse_args(argv)
+    text = report(args.results)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text)
+    return 0

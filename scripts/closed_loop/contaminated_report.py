@@ -13,13 +13,12 @@ rule).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.protocol import ALPHA, complete_run, holm, success_line
+from lerobot_sdn.reporting.protocol import ALPHA, complete_run, holm, report_main, success_line
 from lerobot_sdn.reporting.runs import Run
 from lerobot_sdn.reporting.statistics import wilson_interval
 from lerobot_sdn.reporting.tables import paired_report
@@ -109,15 +108,7 @@ def report(results: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", type=Path, default=Path("docs/closed_loop_results"))
-    parser.add_argument("--out", type=Path, default=None, help="also write the report here")
-    args = parser.parse_args(argv)
-    text = report(args.results)
-    print(text)
-    if args.out is not None:
-        args.out.write_text(text)
-    return 0
+    return report_main(report, __doc__, argv)
 
 
 if __name__ == "__main__":

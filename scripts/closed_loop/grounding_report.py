@@ -11,12 +11,11 @@ and not analysed (the protocol's stopping rule): nothing of it is printed.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.protocol import ALPHA, above, complete_run, holm, success_line
+from lerobot_sdn.reporting.protocol import ALPHA, above, complete_run, holm, report_main, success_line
 from lerobot_sdn.reporting.runs import Run
 from lerobot_sdn.reporting.tables import paired_report
 
@@ -85,14 +84,11 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
     return []
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--results", type=Path, default=Path("docs/closed_loop_results"))
-    parser.add_argument("--out", type=Path, default=None, help="also write the report here")
-    args = parser.parse_args(argv)
+def report(results: Path) -> str:
+    """Every question's tables and readings, or what it still waits for."""
     sections = []
     for question, (arms, reference) in QUESTIONS.items():
-        runs = {arm: complete_arm(args.results, arm) for arm in arms}
+        runs = {arm: complete_arm(results, arm) for arm in arms}
         missing = [arm for arm, run in runs.items() if run is None]
         if missing:
             sections.append(f"## {question}\n\nnot ready: {', '.join(missing)} incomplete or not merged\n")
@@ -100,11 +96,11 @@ def main(argv: list[str] | None = None) -> int:
         ordered = [runs[arm] for arm in arms]
         body = [paired_report(ordered, runs[reference]), "", *reading(question, runs)]
         sections.append(f"## {question}\n\n" + "\n".join(body) + "\n")
-    text = "\n".join(sections)
-    print(text)
-    if args.out is not None:
-        args.out.write_text(text)
-    return 0
+    return "\n".join(sections)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return report_main(report, __doc__, argv)
 
 
 if __name__ == "__main__":

@@ -1,23 +1,13 @@
 """Issue #23's contaminated-demonstrations report: the two primaries Holm-adjusted together and read as the
 protocol fixed, on hand-built arms and mode summaries; nothing analysed while a piece is missing."""
 
-import importlib.util
 import json
 from pathlib import Path
 
-import pytest
+import contaminated_report  # scripts/closed_loop/ (tests/conftest.py)
 from test_grounding_report import write_arm  # tests/experiments/
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "closed_loop" / "contaminated_report.py"
 FOLDER = "dp_tcd200_wrong30_s70000"
-
-
-@pytest.fixture(scope="module")
-def report():
-    spec = importlib.util.spec_from_file_location("contaminated_report", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def write_modes(results: Path, arm: str, shift: float, low: float, high: float, p: float) -> None:
@@ -41,9 +31,9 @@ def write_all(results: Path, grounding_p: float) -> None:
     write_modes(results, "sdn_smoothness", 0.01, -0.03, 0.05, 0.6)
 
 
-def test_primaries_are_holm_adjusted_together_and_read_as_fixed(report, tmp_path):
+def test_primaries_are_holm_adjusted_together_and_read_as_fixed(tmp_path):
     write_all(tmp_path, grounding_p=0.03)
-    text = report.report(tmp_path)
+    text = run_report(tmp_path)
     primary_1, primary_2 = text.split("\n")[2:4]
     # Holm over (0.03, 2/2^20): the smaller doubled, the larger kept (0.03)
     assert primary_1 == ("Primary 1: sdn_grounding: target share 0.720 among the picks vs 0.600 among all candidates, "
@@ -60,20 +50,27 @@ def test_primaries_are_holm_adjusted_together_and_read_as_fixed(report, tmp_path
     assert "masked_input vs base: -30.0 points" in text
 
 
-def test_a_shift_interval_across_zero_reads_no_shift(report, tmp_path):
+def test_a_shift_interval_across_zero_reads_no_shift(tmp_path):
     write_all(tmp_path, grounding_p=0.03)
     write_modes(tmp_path, "sdn_grounding", 0.01, -0.02, 0.04, 0.5)
-    assert "Reading: no shift of the picks towards either cube is detected." in report.report(tmp_path)
+    assert "Reading: no shift of the picks towards either cube is detected." in contaminated_report.report(tmp_path)
 
 
-def test_nothing_is_analysed_while_an_arm_or_a_mode_summary_is_missing(report, tmp_path):
+def test_nothing_is_analysed_while_an_arm_or_a_mode_summary_is_missing(tmp_path):
     write_all(tmp_path, grounding_p=0.03)
     (tmp_path / FOLDER / "sdn_full" / "cube_modes.json").unlink()
-    assert report.report(tmp_path) == "not ready: sdn_full/cube_modes.json incomplete or not merged\n"
+    assert contaminated_report.report(tmp_path) == "not ready: sdn_full/cube_modes.json incomplete or not merged\n"
     write_arm(tmp_path, "other", "x", [True])  # unrelated folder: ignored
     short = tmp_path / "short"
     write_all(short, grounding_p=0.03)
     write_arm(short, FOLDER, "base_short", [True] * 10)
     (short / FOLDER / "base").rename(short / FOLDER / "base_full")
     (short / FOLDER / "base_short").rename(short / FOLDER / "base")  # 10 of the protocol's 200 episodes
-    assert report.report(short).startswith("not ready: base incomplete")
+    assert contaminated_report.report(short).startswith("not ready: base incomplete")
+
+
+def run_report(results: Path) -> str:
+    """The script's command line, as the docs run it."""
+    out = results / "report.md"
+    assert contaminated_report.main(["--results", str(results), "--out", str(out)]) == 0
+    return out.read_text()

@@ -1,23 +1,13 @@
 """Issue #23's report script: Holm's adjustment by hand, the protocol's readings on hand-built arms, and a
 question left out until its arms are complete."""
 
-import importlib.util
 import json
 from pathlib import Path
 
+import grounding_report  # scripts/closed_loop/ (tests/conftest.py)
 import pytest
 
 from lerobot_sdn.evaluation.episodes import EpisodeMetrics, aggregate, episode_rows
-
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "closed_loop" / "grounding_report.py"
-
-
-@pytest.fixture(scope="module")
-def report():
-    spec = importlib.util.spec_from_file_location("grounding_report", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def write_arm(results: Path, folder: str, arm: str, successes: list[bool],
@@ -36,20 +26,20 @@ def write_arm(results: Path, folder: str, arm: str, successes: list[bool],
     (results / folder / arm / "eval_info.json").write_text(json.dumps(info))
 
 
-def test_holm_by_hand(report):
+def test_holm_by_hand():
     # sorted 0.01, 0.03, 0.04 -> 3 x 0.01, 2 x 0.03, max(0.06, 0.04): monotone
-    assert report.holm([0.04, 0.01, 0.03]) == pytest.approx([0.06, 0.03, 0.06])
-    assert report.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
+    assert grounding_report.holm([0.04, 0.01, 0.03]) == pytest.approx([0.06, 0.03, 0.06])
+    assert grounding_report.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
 
 
-def test_b_reads_object_grounding_only_when_the_cube_mask_beats_the_sham(report, tmp_path):
+def test_b_reads_object_grounding_only_when_the_cube_mask_beats_the_sham(tmp_path):
     n = 200
     base = [i < 40 for i in range(n)]  # 20%
     real = [i < 120 for i in range(n)]  # 60%: wins 80 seeds over base, none lost
     write_arm(tmp_path, "dp_tc200_s41000", "base", base)
     write_arm(tmp_path, "dp_tc200_s41000", "sdn_grounding", real)
     write_arm(tmp_path, "dp_tc200_s41000", "sdn_grounding_sham", [i < 60 for i in range(n)])  # 30%
-    text = _run(report, tmp_path)
+    text = _run(tmp_path)
     b = text.split("## B.")[1].split("## ")[0]
     assert "sdn_grounding vs sdn_grounding_sham: +30.0 points" in b and "seeds +60/-0 of 200" in b
     assert "Reading: the object matters for stage 1" in b
@@ -58,23 +48,23 @@ def test_b_reads_object_grounding_only_when_the_cube_mask_beats_the_sham(report,
     assert "## A." in text and "not ready: sdn_full_ddim50, sdn_smoothness_ddim50, sdn_grounding_ddim50" in text
 
 
-def test_b_reads_no_object_grounding_when_the_sham_does_as_well(report, tmp_path):
+def test_b_reads_no_object_grounding_when_the_sham_does_as_well(tmp_path):
     n = 200
     write_arm(tmp_path, "dp_tc200_s41000", "base", [i < 40 for i in range(n)])
     write_arm(tmp_path, "dp_tc200_s41000", "sdn_grounding", [i < 120 for i in range(n)])
     write_arm(tmp_path, "dp_tc200_s41000", "sdn_grounding_sham", [i < 118 or i == 150 for i in range(n)])
-    b = _run(report, tmp_path).split("## B.")[1].split("## ")[0]
+    b = _run(tmp_path).split("## B.")[1].split("## ")[0]
     assert "Reading: stage 1's gain at 10 steps is not object grounding" in b
 
 
-def test_an_arm_short_of_the_protocols_episodes_is_not_analysed(report, tmp_path):
+def test_an_arm_short_of_the_protocols_episodes_is_not_analysed(tmp_path):
     write_arm(tmp_path, "dp_tc200_s41000", "base", [True] * 100)  # 100 of its 200 seeds
     write_arm(tmp_path, "dp_tc200_s41000", "masked_input", [False] * 100)
-    d = _run(report, tmp_path).split("## D.")[1]
+    d = _run(tmp_path).split("## D.")[1]
     assert "not ready: base incomplete or not merged" in d and "McNemar" not in d
 
 
-def _run(report, results: Path) -> str:
+def _run(results: Path) -> str:
     out = results / "report.md"
-    assert report.main(["--results", str(results), "--out", str(out)]) == 0
+    assert grounding_report.main(["--results", str(results), "--out", str(out)]) == 0
     return out.read_text()
