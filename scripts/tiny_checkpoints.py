@@ -88,7 +88,9 @@ _WORDS = (
     "insertion transfer_cube transfer cube insert the peg into socket pick up with right left arm it to and "
     "a of on in at grasp place move put lift push open close red box bimanual aloha sim robot "
     # prompt scaffolding (pi05: "Task: ..., State: ...;\nAction: ")
-    "task state action user assistant"
+    "task state action user assistant "
+    # the two-cube instruction task ("transfer the blue cube"); last, so that every other word keeps its id
+    "blue"
 ).split()
 _PUNCTUATION = tuple(".,;:!?-_'\"()[]/")
 

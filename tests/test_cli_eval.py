@@ -101,3 +101,48 @@ def test_lerobot_eval_runs_sdn_on_xvla_with_simulator_masks(tiny_xvla, tmp_path)
     assert "stage 1 skipped" not in log
     run = json.loads((tmp_path / "eval_info.json").read_text())["overall"]["sdn_metrics"]["run"]
     assert (run["policy_type"], run["method"], run["num_candidates"]) == ("xvla", "sdn", 4)
+
+
+TOKENIZED_EVAL = """
+import json, sys
+import lerobot.scripts.lerobot_eval as lerobot_eval
+from lerobot.processor.tokenizer_processor import TokenizerProcessorStep
+
+tokenize, seen = TokenizerProcessorStep._tokenize_text, []
+
+def recording(self, text):  # what lerobot's own tokenizer step encodes, decoded back
+    tokens = tokenize(self, text)
+    seen.extend(self.input_tokenizer.decode(ids, skip_special_tokens=True) for ids in tokens["input_ids"].tolist())
+    return tokens
+
+TokenizerProcessorStep._tokenize_text = recording
+sys.argv = ["lerobot-eval", *json.loads(sys.argv[1])]
+try:
+    lerobot_eval.main()
+finally:
+    print("TOKENIZED " + json.dumps(seen))
+"""
+
+
+def test_lerobot_eval_tokenizes_each_episodes_instruction_and_runs_the_mask_plus_text_negative(tiny_checkpoints,
+                                                                                               tmp_path):
+    """The instruction task names a cube per seed (seed 3: blue, seed 4: red); lerobot-eval hands the env's task
+    string to the policy's tokenizer at every step of that episode, and SDN runs with the combined negative."""
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "PYTHONPATH": str(HOOKS)}
+    flags = [f"--policy.path={tiny_checkpoints['smolvla']}", "--policy.device=cpu", "--env.type=aloha_fast_sdn",
+             "--env.task=AlohaTransferCubeInstruction-v0", "--env.observation_height=96",
+             "--env.observation_width=128", "--env.episode_length=6", "--eval.n_episodes=2", "--eval.batch_size=1",
+             "--eval.use_async_envs=false", "--seed=3", f"--output_dir={tmp_path}", "--policy.sdn.enable=true",
+             "--policy.sdn.corruption=mask+text", "--policy.sdn.masking.source=simulator",
+             "--policy.sdn.num_samples=4", "--policy.sdn.knn_k=2", "--policy.sdn.top_m=2"]
+    done = subprocess.run([sys.executable, "-c", TOKENIZED_EVAL, json.dumps(flags)], env=env, capture_output=True,
+                          text=True, timeout=600)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log[-4000:]
+    seen = json.loads(log.split("TOKENIZED ")[-1].splitlines()[0])
+    # 6 steps per episode, each preprocessed once
+    assert seen == ["transfer the blue cube"] * 6 + ["transfer the red cube"] * 6, seen
+    assert len(re.findall(r"SDN picked \[\d+\] of 4", log)) == 4, log[-4000:]  # replanning at steps 0 and 5
+    info = json.loads((tmp_path / "eval_info.json").read_text())
+    assert [row["wrong_object"] for row in info["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"]] == [
+        False, False]
