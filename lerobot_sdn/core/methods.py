@@ -239,6 +239,12 @@ class MaskedInput(Method):
         index = torch.zeros(positives.shape[0], dtype=torch.long, device=positives.device)
         return Choice(positives[:, 0], unscored(index, positives.shape[1]))
 
+    def without_grounding(self, choice: Choice, missing: Tensor, positives: Tensor, sdn: SDNConfig,
+                          horizons: tuple[int, int]) -> Choice:
+        """The sample stands: an environment with no object pixels (the cube out of sight, under a gripper) has
+        nothing to zero-fill, so its masked view is the view itself; the step record still marks it (``-``)."""
+        return choice
+
 
 class ContrastDecoding(Method):
     """``pcd``: every chunk element from the real candidate the contrast prefers, see

@@ -234,6 +234,12 @@ def test_masked_input_is_lerobots_sampler_on_the_masked_observation(checkpoint):
         torch.testing.assert_close(step.chunk[b, : cfg.n_action_steps], masked[0], atol=1e-5, rtol=1e-4)
         assert not torch.allclose(masked, real)  # the mask reached the model
 
+    # the cube out of sight in env 1 (no object pixels in any frame): nothing is hidden, the policy's own sample
+    observation[mask_key(IMAGE)][1] = 0
+    step = sdn.sdn_step(observation, noise)
+    real = lerobot_chunk(vanilla, cfg, one_env(observation, 1), noise[1:2, 0])
+    torch.testing.assert_close(step.chunk[1, : cfg.n_action_steps], real[0], atol=1e-5, rtol=1e-4)
+
 
 def test_density_pick_samples_only_the_real_candidates(tiny_diffusion):
     folder = tiny_diffusion["DDIM"]
