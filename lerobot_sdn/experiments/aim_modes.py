@@ -167,18 +167,17 @@ def near_shares(steps: list[StepModes], picked: bool, labels: tuple[str, str] = 
 
 def step_modes(
     lines: Iterable[dict],
-    target_xy: Callable[[int], np.ndarray],
+    places: Callable[[int], tuple[np.ndarray, Region]],
     to_env_units: Callable[[np.ndarray], np.ndarray],
-    other: Callable[[int], Region] = lambda episode: DECOY_REGION,
 ) -> list[StepModes]:
     """The modes of the recorded replanning steps before ``APPROACH_STEPS``.
 
     Args:
         lines: ``sdn_candidates.jsonl`` records (``--policy.sdn.record_candidates=true``), each with
             ``episode_ix``, ``step``, ``chosen`` and ``positives`` (N, L, D) in the policy's normalised output space.
-        target_xy: the target's initial (x, y) of an episode, from its index.
+        places: an episode's target (its initial x, y) and the other mode's place (the decoy region, or the
+            other cube's :func:`point_region`), from the episode's index.
         to_env_units: the policy's postprocessor on an ``(N, L, D)`` array (normalised -> joint targets).
-        other: the other mode's place in an episode, from its index (default: the decoy region).
     """
     modes = []
     for line in lines:
@@ -186,6 +185,6 @@ def step_modes(
             continue
         episode = line["episode_ix"]
         chunks = to_env_units(np.asarray(line["positives"], dtype=np.float32))
-        to_target, to_other = aim_distances(aim_points(chunks), target_xy(episode), other(episode))
+        to_target, to_other = aim_distances(aim_points(chunks), *places(episode))
         modes.append(StepModes(episode, line["step"], to_target, to_other, int(line["chosen"])))
     return modes

@@ -32,7 +32,7 @@ case $step in
         base) flags="--conditions base";;
         sdn_full|sdn_grounding) flags="--conditions $arm $MASK $REC";;
         sdn_smoothness) flags="--conditions sdn_smoothness --sdn num_samples=8 $REC";;
-        masked_input) n=100 flags="--conditions masked_input --env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator";;
+        masked_input) n=100 flags=$MASKED_INPUT;;
         *) echo "unknown arm $arm (see docs/closed_loop_protocol_contaminated.md, section 5)"; exit 2;;
       esac
       # shellcheck disable=SC2086  # the flags are words

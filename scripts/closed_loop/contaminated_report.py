@@ -18,9 +18,8 @@ import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.protocol import ALPHA, complete_run, holm, report_main, success_line
+from lerobot_sdn.reporting.protocol import above, complete_run, holm, report_main, success_line
 from lerobot_sdn.reporting.runs import Run
-from lerobot_sdn.reporting.statistics import wilson_interval
 from lerobot_sdn.reporting.tables import paired_report
 
 FOLDER = "dp_tcd200_wrong30_s70000"
@@ -40,9 +39,8 @@ def shift_line(arm: str, modes: dict) -> str:
 
 def primaries(runs: dict[str, Run], modes: dict[str, dict]) -> list[str]:
     """The two primary tests, Holm-adjusted together, with the readings the protocol fixed."""
-    shift = modes["sdn_grounding"]
-    success = success_pairs(runs["sdn_full"], runs["sdn_smoothness"])
-    p_shift, p_success = holm([shift["picked_minus_all_p"], success.p_value])
+    shift, full, smooth = modes["sdn_grounding"], runs["sdn_full"], runs["sdn_smoothness"]
+    p_shift, p_success = holm([shift["picked_minus_all_p"], success_pairs(full, smooth).p_value])
     low, high = shift["picked_minus_all_ci95"]
     if low > 0:
         verdict = "stage 1 picks the target's mode more often than the candidates offer it"
@@ -50,23 +48,23 @@ def primaries(runs: dict[str, Run], modes: dict[str, dict]) -> list[str]:
         verdict = "stage 1 picks the target's mode less often than the candidates offer it"
     else:
         verdict = "no shift of the picks towards either cube is detected"
-    if success.won > success.lost and p_success < ALPHA:
+    if above(full, smooth, p_success):
         added = "stage 1 adds success to stage 2"
-    elif success.lost > success.won and p_success < ALPHA:
+    elif above(smooth, full, p_success):
         added = "stage 2 alone succeeds more than both stages"
     else:
         added = "no difference in success detected at this sample size (the interval says how large one could be)"
     return [f"Primary 1: {shift_line('sdn_grounding', shift)}, Holm-adjusted p = {p_shift:.3g}. Reading: {verdict}.",
-            f"Primary 2: {success_line(runs['sdn_full'], runs['sdn_smoothness'], p_success)}. Reading: {added}."]
+            f"Primary 2: {success_line(full, smooth, p_success)}. Reading: {added}."]
 
 
 def wrong_object_lines(runs: dict[str, Run]) -> list[str]:
     lines = []
     for arm, run in runs.items():
-        flags = [bool(row["wrong_object"]) for row in run.episodes if row.get("wrong_object") is not None]
-        low, high = wilson_interval(sum(flags), len(flags))
-        line = f"{arm}: wrong object {sum(flags)}/{len(flags)}, {100 * sum(flags) / len(flags):.1f}% " \
-               f"[{100 * low:.1f}, {100 * high:.1f}]"
+        rates = run.overall  # the merge's aggregate: n_wrong_object, pc_wrong_object and its Wilson interval
+        low, high = rates["pc_wrong_object_ci95"]
+        line = (f"{arm}: wrong object {rates['n_wrong_object']}/{rates['n_episodes']}, {rates['pc_wrong_object']:.1f}% "
+                f"[{low:.1f}, {high:.1f}]")
         if arm != "base":
             pairs = success_pairs(run, runs["base"], outcome="wrong_object")
             line += f"; vs base +{pairs.won}/-{pairs.lost} of {pairs.pairs} seeds, exact McNemar p = {pairs.p_value:.3g}"

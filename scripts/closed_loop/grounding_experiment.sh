@@ -20,7 +20,7 @@ for arm in "$@"; do
     sdn_grounding_sham) seed=41000 n=200 flags="--conditions sdn_grounding $MASK --sdn masking.source=sham";;
     sdn_grounding_state) seed=41000 n=200 flags="--conditions sdn_grounding --sdn corruption=state --sdn num_samples=8 --sdn knn_k=4 --sdn top_m=3";;
     density) seed=41000 n=200 flags="--conditions density --sdn num_samples=8 --sdn knn_k=4";;
-    masked_input) seed=41000 n=100 flags="--conditions masked_input --env-type aloha_fast_sdn --sdn corruption=mask --sdn masking.source=simulator";;
+    masked_input) seed=41000 n=100 flags=$MASKED_INPUT;;
     *) echo "unknown arm $arm (see docs/closed_loop_protocol_grounding.md, section 3)"; exit 2;;
   esac
   case $arm in *_ddim50) results=docs/closed_loop_results/dp_tc200_s40000;; *) results=docs/closed_loop_results/dp_tc200_s41000;; esac

@@ -56,6 +56,7 @@ from lerobot_sdn.experiments.aim_modes import (
     APPROACH_STEPS,
     DECOY_LABELS,
     TWO_CUBE_LABELS,
+    Region,
     point_region,
     step_modes,
     summarize,
@@ -192,17 +193,19 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
-    from lerobot_sdn.envs.scripted_expert import object_poses
+    from lerobot_sdn.envs.scripted_expert import DECOY_REGION, object_poses
     from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 
     candidates = run_dir / CANDIDATES_FILE
     if not candidates.exists():
         raise SystemExit(f"{candidates}: no recorded candidates; evaluate with --sdn record_candidates=true")
     seed = int(run_flag(run_dir, "--seed"))
-    task = GYM_TASKS.get(run_flag(run_dir, "--env.task"))
+    gym_id = run_flag(run_dir, "--env.task")
+    task = GYM_TASKS.get(gym_id)
     if task not in MODES_FILES:
-        raise SystemExit(f"{run_dir}: --env.task={run_flag(run_dir, '--env.task')} has no second mode to classify "
-                         f"against; run.py modes reads runs of {sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)}")
+        readable = sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)
+        raise SystemExit(f"{run_dir}: --env.task={gym_id} has no second mode to classify against; run.py modes "
+                         f"reads runs of {readable}")
     postprocessor = PolicyProcessorPipeline.from_pretrained(
         run_flag(run_dir, "--policy.path"), config_filename="policy_postprocessor.json",
         to_transition=policy_action_to_transition, to_output=transition_to_policy_action)
@@ -210,21 +213,18 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
     def to_env_units(chunks: np.ndarray) -> np.ndarray:
         return postprocessor(torch.from_numpy(chunks)).numpy()
 
-    lines = (json.loads(line) for line in candidates.read_text().splitlines())
-    if task == "transfer_cube":
-        modes = step_modes(lines, lambda episode: object_poses(task, seed + episode)[:2], to_env_units)
-        labels = DECOY_LABELS
-    else:
-        def cube_xy(episode: int, other: bool) -> np.ndarray:
-            target = target_cube(task, seed + episode)
-            return cube_pose(object_poses(task, seed + episode), other_cube(target) if other else target)[:2]
+    def places(episode: int) -> tuple[np.ndarray, Region]:
+        poses = object_poses(task, seed + episode)
+        if task == "transfer_cube":
+            return poses[:2], DECOY_REGION
+        target = target_cube(task, seed + episode)
+        return cube_pose(poses, target)[:2], point_region(cube_pose(poses, other_cube(target)))
 
-        modes = step_modes(lines, lambda episode: cube_xy(episode, other=False), to_env_units,
-                           other=lambda episode: point_region(cube_xy(episode, other=True)))
-        labels = TWO_CUBE_LABELS
+    with candidates.open() as lines:
+        modes = step_modes((json.loads(line) for line in lines), places, to_env_units)
     if not modes:
         raise SystemExit(f"{candidates}: no replanning step before env step {APPROACH_STEPS} was recorded")
-    return task, summarize(modes, labels)
+    return task, summarize(modes, DECOY_LABELS if task == "transfer_cube" else TWO_CUBE_LABELS)
 
 
 def main(argv: list[str] | None = None) -> None:
