@@ -21,7 +21,8 @@ import numpy as np
 from scipy.stats import ttest_1samp
 
 from lerobot_sdn.envs.kinematics import right_grasp_points
-from lerobot_sdn.envs.scripted_expert import DECOY_REGION
+from lerobot_sdn.envs.scripted_expert import DECOY_REGION, object_poses
+from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 
 APPROACH_STEPS = 150
 """Replanning steps before this env step are classified: the expert's right gripper closes at its grasp point
@@ -60,6 +61,16 @@ def point_region(xy: np.ndarray) -> Region:
     """The region of one point (x, y): a cube's place as a second mode."""
     x, y = (float(v) for v in xy[:2])
     return (x, x), (y, y)
+
+
+def mode_places(task_name: str, seed: int) -> tuple[np.ndarray, Region]:
+    """Where episode ``seed`` of ``task_name`` puts the target, ``(x, y)``, and the other mode's place: the decoy
+    region on ``transfer_cube``, the cube that is not the target on a two-cube task."""
+    poses = object_poses(task_name, seed)
+    if task_name == "transfer_cube":
+        return poses[:2], DECOY_REGION
+    target = target_cube(task_name, seed)
+    return cube_pose(poses, target)[:2], point_region(cube_pose(poses, other_cube(target)))
 
 
 def distance_to_region(xy: np.ndarray, region: Region = DECOY_REGION) -> np.ndarray:
@@ -175,8 +186,8 @@ def step_modes(
     Args:
         lines: ``sdn_candidates.jsonl`` records (``--policy.sdn.record_candidates=true``), each with
             ``episode_ix``, ``step``, ``chosen`` and ``positives`` (N, L, D) in the policy's normalised output space.
-        places: an episode's target (its initial x, y) and the other mode's place (the decoy region, or the
-            other cube's :func:`point_region`), from the episode's index.
+        places: an episode's target (its initial x, y) and the other mode's place, from the episode's index
+            (:func:`mode_places` of its seed).
         to_env_units: the policy's postprocessor on an ``(N, L, D)`` array (normalised -> joint targets).
     """
     modes = []

@@ -56,8 +56,7 @@ from lerobot_sdn.experiments.aim_modes import (
     APPROACH_STEPS,
     DECOY_LABELS,
     TWO_CUBE_LABELS,
-    Region,
-    point_region,
+    mode_places,
     step_modes,
     summarize,
 )
@@ -193,8 +192,6 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
-    from lerobot_sdn.envs.scripted_expert import DECOY_REGION, object_poses
-    from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 
     candidates = run_dir / CANDIDATES_FILE
     if not candidates.exists():
@@ -213,15 +210,9 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
     def to_env_units(chunks: np.ndarray) -> np.ndarray:
         return postprocessor(torch.from_numpy(chunks)).numpy()
 
-    def places(episode: int) -> tuple[np.ndarray, Region]:
-        poses = object_poses(task, seed + episode)
-        if task == "transfer_cube":
-            return poses[:2], DECOY_REGION
-        target = target_cube(task, seed + episode)
-        return cube_pose(poses, target)[:2], point_region(cube_pose(poses, other_cube(target)))
-
     with candidates.open() as lines:
-        modes = step_modes((json.loads(line) for line in lines), places, to_env_units)
+        modes = step_modes((json.loads(line) for line in lines), lambda episode: mode_places(task, seed + episode),
+                           to_env_units)
     if not modes:
         raise SystemExit(f"{candidates}: no replanning step before env step {APPROACH_STEPS} was recorded")
     return task, summarize(modes, DECOY_LABELS if task == "transfer_cube" else TWO_CUBE_LABELS)

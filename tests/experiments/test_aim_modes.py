@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from lerobot_sdn.envs.scripted_expert import decoy_target, joint_trajectory, object_poses, planned_poses
+from lerobot_sdn.envs.scripted_expert import (
+    DECOY_REGION,
+    decoy_target,
+    joint_trajectory,
+    object_poses,
+    planned_poses,
+)
 from lerobot_sdn.envs.two_cubes import cube_pose, other_cube, target_cube
 from lerobot_sdn.experiments.aim_modes import (
     NEAR_M,
@@ -19,6 +25,7 @@ from lerobot_sdn.experiments.aim_modes import (
     aim_distances,
     aim_points,
     distance_to_region,
+    mode_places,
     point_region,
     summarize,
 )
@@ -35,43 +42,44 @@ def test_distance_to_the_region_by_hand():
                                [0.25, 0.0, np.hypot(0.4, 0.4), np.hypot(0.4, 0.25)])
 
 
-@pytest.mark.parametrize("seed", [3, 8])
-def test_expert_chunks_are_classified_by_what_they_aim_at(seed):
-    """Every 64-step chunk of the approach, from the grounded expert and from its decoy twin."""
-    cube_xy = object_poses("transfer_cube", seed)[:2]
-    real = joint_trajectory("transfer_cube", seed)
-    decoy = joint_trajectory("transfer_cube", seed, plan_poses=decoy_target(seed))
-    starts = range(0, 150, 32)
-    for actions, expected in ((real, True), (decoy, False)):
-        chunks = np.stack([actions[t : t + 64] for t in starts])
-        to_cube, to_decoy = aim_distances(aim_points(chunks), cube_xy)
-        assert StepModes(0, 0, to_cube, to_decoy, chosen=0).grounded.tolist() == [expected] * len(starts)
-        # from the second replanning step the expert aims where it grasps: near its own target, not the other
-        near, far = (to_cube[1:], to_decoy[1:]) if expected else (to_decoy[1:], to_cube[1:])
-        assert (near < NEAR_M).all() and (far > NEAR_M).all()
-    # the lowest point of the chunk that holds the grasp is the grasp point itself
-    grasp = aim_points(real[128:192])
-    np.testing.assert_allclose(grasp, object_poses("transfer_cube", seed)[:3] + [0, 0, -0.015], atol=0.01)
+def second_mode(task: str, seed: int) -> np.ndarray:
+    """The expert's motion towards the other mode's place: the decoy region, or the cube that is not the target."""
+    if task == "transfer_cube":
+        return joint_trajectory(task, seed, plan_poses=decoy_target(seed))
+    return joint_trajectory(task, seed, plan_poses=planned_poses(task, seed, cube=other_cube(target_cube(task, seed))))
 
 
-@pytest.mark.parametrize(("task", "seed"), [("transfer_cube_distractor", 3), ("transfer_cube_instruction", 3),
-                                            ("transfer_cube_instruction", 4)])  # blue, red target
-def test_expert_chunks_on_two_cubes_are_classified_by_the_cube_they_aim_at(task, seed):
-    """The expert handing over the episode's target cube, and its twin handing over the other cube (the
-    contaminated demonstrations): every approach chunk is classified by its cube, and from the second replanning
-    step it aims within NEAR_M of its own cube and beyond NEAR_M of the other."""
-    target = target_cube(task, seed)
-    poses = object_poses(task, seed)
-    target_xy, other_xy = cube_pose(poses, target)[:2], cube_pose(poses, other_cube(target))[:2]
-    right = joint_trajectory(task, seed)
-    wrong = joint_trajectory(task, seed, plan_poses=planned_poses(task, seed, cube=other_cube(target)))
+@pytest.mark.parametrize(("task", "seed"), [("transfer_cube", 3), ("transfer_cube", 8),
+                                            ("transfer_cube_distractor", 3), ("transfer_cube_instruction", 3),
+                                            ("transfer_cube_instruction", 4)])  # instruction: blue, red target
+def test_expert_chunks_are_classified_by_what_they_aim_at(task, seed):
+    """Every 64-step chunk of the approach, from the expert and from its twin aimed at the other mode's place
+    (the decoy region, or the other cube: the contaminated demonstrations): classified by what it aims at, and from
+    the second replanning step within NEAR_M of its own aim and beyond NEAR_M of the other."""
+    target_xy, other = mode_places(task, seed)
     starts = range(0, 150, 32)
-    for actions, expected in ((right, True), (wrong, False)):
+    for actions, expected in ((joint_trajectory(task, seed), True), (second_mode(task, seed), False)):
         chunks = np.stack([actions[t : t + 64] for t in starts])
-        to_target, to_other = aim_distances(aim_points(chunks), target_xy, point_region(other_xy))
+        to_target, to_other = aim_distances(aim_points(chunks), target_xy, other)
         assert StepModes(0, 0, to_target, to_other, chosen=0).grounded.tolist() == [expected] * len(starts)
         near, far = (to_target[1:], to_other[1:]) if expected else (to_other[1:], to_target[1:])
         assert (near < NEAR_M).all() and (far > NEAR_M).all()
+
+
+def test_the_places_are_the_episodes_target_and_its_other_mode():
+    cube = object_poses("transfer_cube", 3)
+    assert mode_places("transfer_cube", 3)[1] == DECOY_REGION
+    np.testing.assert_array_equal(mode_places("transfer_cube", 3)[0], cube[:2])
+    poses = object_poses("transfer_cube_instruction", 3)  # seed 3 names the blue cube
+    target_xy, other = mode_places("transfer_cube_instruction", 3)
+    np.testing.assert_array_equal(target_xy, cube_pose(poses, "blue")[:2])
+    assert other == point_region(cube_pose(poses, "red"))
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_the_lowest_point_of_the_chunk_that_holds_the_grasp_is_the_grasp_point(seed):
+    grasp = aim_points(joint_trajectory("transfer_cube", seed)[128:192])
+    np.testing.assert_allclose(grasp, object_poses("transfer_cube", seed)[:3] + [0, 0, -0.015], atol=0.01)
 
 
 def modes(episode: int, step: int, to_target: list[float], to_other: list[float], chosen: int) -> StepModes:
@@ -112,13 +120,6 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
     # the two-cube task's names for the same shares
     assert summarize(steps, ("target", "other_cube"))["near"]["all"] == {"target": 0.25, "other_cube": 0.0,
                                                                        "neither": 0.75}
-
-
-def second_mode(task: str, seed: int) -> np.ndarray:
-    """The expert's motion towards the other mode's place: the decoy region, or the cube that is not the target."""
-    if task == "transfer_cube":
-        return joint_trajectory(task, seed, plan_poses=decoy_target(seed))
-    return joint_trajectory(task, seed, plan_poses=planned_poses(task, seed, cube=other_cube(target_cube(task, seed))))
 
 
 @pytest.mark.parametrize(("gym_id", "task", "written"), [
