@@ -8,8 +8,9 @@ import argparse
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from lerobot_sdn.reporting.paired import success_pairs
+from lerobot_sdn.reporting.paired import paired_values, success_pairs
 from lerobot_sdn.reporting.runs import Run, load_run
+from lerobot_sdn.reporting.statistics import wilson_interval
 
 ALPHA = 0.05
 """Two-sided significance level of every pre-registered test."""
@@ -42,6 +43,19 @@ def success_line(arm: Run, reference: Run, p: float | None = None) -> str:
     p_text = f"p = {pairs.p_value:.3g}" + ("" if p is None else f", Holm-adjusted p = {p:.3g}")
     return (f"{arm.label} vs {reference.label}: {mean:+.1f} points [{low:+.1f}, {high:+.1f}], seeds +{pairs.won}/"
             f"-{pairs.lost} of {pairs.pairs}, exact McNemar {p_text}")
+
+
+def common_seed_success(arm: Run, reference: Run) -> str:
+    """Both arms' success on the seeds both ran, with Wilson intervals: what a paired difference between arms of
+    different sizes (a 100-seed diagnostic against a 200-seed base) is a difference of."""
+    treated, base = paired_values(arm, reference, "success")
+    rates = []
+    for run, outcomes in ((arm, treated), (reference, base)):
+        wins = int(sum(outcomes))
+        low, high = wilson_interval(wins, len(outcomes))
+        rates.append(f"{run.label} {wins}/{len(outcomes)} ({100 * wins / len(outcomes):.1f}% [{100 * low:.1f}, "
+                     f"{100 * high:.1f}])")
+    return f"On the {len(base)} seeds both ran: {rates[0]}, {rates[1]}"
 
 
 def above(arm: Run, reference: Run, p: float | None = None) -> bool:

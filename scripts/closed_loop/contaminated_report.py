@@ -18,7 +18,14 @@ import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.protocol import above, complete_run, holm, report_main, success_line
+from lerobot_sdn.reporting.protocol import (
+    above,
+    common_seed_success,
+    complete_run,
+    holm,
+    report_main,
+    success_line,
+)
 from lerobot_sdn.reporting.runs import Run
 from lerobot_sdn.reporting.tables import paired_report
 
@@ -100,7 +107,8 @@ def report(results: Path) -> str:
         "## Every arm paired with the policy alone", "", paired_report(compared, base), "",
         "## Wrong object", "", *wrong_object_lines({arm: runs[arm] for arm in ARMS if arm != "masked_input"}), "",
         "## Does the policy look at the target cube? (seeds 70000-70099)", "",
-        paired_report([base, runs["masked_input"]], base), "", success_line(runs["masked_input"], base) + ".",
+        paired_report([base, runs["masked_input"]], base), "", common_seed_success(runs["masked_input"], base) + ".",
+        success_line(runs["masked_input"], base) + ".",
     ]
     return "\n".join(sections) + "\n"
 

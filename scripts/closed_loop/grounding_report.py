@@ -15,7 +15,15 @@ import sys
 from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
-from lerobot_sdn.reporting.protocol import ALPHA, above, complete_run, holm, report_main, success_line
+from lerobot_sdn.reporting.protocol import (
+    ALPHA,
+    above,
+    common_seed_success,
+    complete_run,
+    holm,
+    report_main,
+    success_line,
+)
 from lerobot_sdn.reporting.runs import Run
 from lerobot_sdn.reporting.tables import paired_report
 
@@ -81,6 +89,9 @@ def reading(question: str, runs: dict[str, Run]) -> list[str]:
             if above(control, real, p):
                 lines.append(f"Reading for {control.label}: object information does not help stage 1 here.")
         return lines
+    if question.startswith("D."):
+        masked, base = runs["masked_input"], runs["base"]
+        return [f"{common_seed_success(masked, base)}.", f"{success_line(masked, base)}."]
     return []
 
 

@@ -48,6 +48,10 @@ def test_primaries_are_holm_adjusted_together_and_read_as_fixed(tmp_path):
     assert "base: wrong object 60/200, 30.0% [24.1, 36.7]" in text
     assert "sdn_full: wrong object 20/200, 10.0% [6.6, 14.9]; vs base +20/-60 of 200 seeds" in text
     assert "masked_input vs base: -30.0 points" in text
+    # the 100-seed diagnostic next to base on its own 100 seeds, where base has 40 (Wilson by hand: 0.1148 -+ 0.0596,
+    # 0.4037 -+ 0.0943), not base's 40/200 over all its seeds
+    assert ("On the 100 seeds both ran: masked_input 10/100 (10.0% [5.5, 17.4]), base 40/100 (40.0% [30.9, 49.8])."
+            in text)
 
 
 def test_a_shift_interval_across_zero_reads_no_shift(tmp_path):

@@ -57,6 +57,15 @@ def test_b_reads_no_object_grounding_when_the_sham_does_as_well(tmp_path):
     assert "Reading: stage 1's gain at 10 steps is not object grounding" in b
 
 
+def test_d_states_both_arms_on_the_seeds_both_ran(tmp_path):
+    write_arm(tmp_path, "dp_tc200_s41000", "base", [i < 30 or i >= 150 for i in range(200)])  # 30/100 on 0-99
+    write_arm(tmp_path, "dp_tc200_s41000", "masked_input", [i < 3 for i in range(100)])
+    d = _run(tmp_path).split("## D.")[1]
+    # Wilson by hand: 3/100 0.0470 -+ 0.0367, 30/100 0.3073 -+ 0.0891
+    assert "On the 100 seeds both ran: masked_input 3/100 (3.0% [1.0, 8.5]), base 30/100 (30.0% [21.9, 39.6])." in d
+    assert "masked_input vs base: -27.0 points" in d and "seeds +0/-27 of 100" in d
+
+
 def test_an_arm_short_of_the_protocols_episodes_is_not_analysed(tmp_path):
     write_arm(tmp_path, "dp_tc200_s41000", "base", [True] * 100)  # 100 of its 200 seeds
     write_arm(tmp_path, "dp_tc200_s41000", "masked_input", [False] * 100)
