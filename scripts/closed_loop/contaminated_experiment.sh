@@ -13,6 +13,7 @@ source scripts/closed_loop/arms.sh
 CK=docs/closed_loop_results/dp_tcd200_wrong30/checkpoint
 TASK="--task AlohaTransferCubeDistractor-v0"
 E=outputs/closed_loop/eval/contaminated
+R=docs/closed_loop_results/dp_tcd200_wrong30_s70000  # committed: <arm>_parts/ as they end, <arm>/ once merged
 REC="--sdn record_candidates=true"
 step=${1:?train, gauge, eval or modes}; shift
 case $step in
@@ -36,11 +37,12 @@ case $step in
         *) echo "unknown arm $arm (see docs/closed_loop_protocol_contaminated.md, section 5)"; exit 2;;
       esac
       # shellcheck disable=SC2086  # the flags are words
-      run_arm $E/$arm 70000 $n $flags $TASK
+      run_kept_arm $R $arm $E/$arm 70000 $n $flags $TASK
     done;;
   modes)
     for arm in sdn_full sdn_grounding sdn_smoothness; do
-      .venv/bin/python scripts/closed_loop/run.py modes --run "$E/$arm/$arm" > /dev/null && echo "modes of $arm: $E/$arm/$arm/cube_modes.json"
+      .venv/bin/python scripts/closed_loop/run.py modes --run "$E/$arm/$arm" > /dev/null &&
+        mkdir -p "$R/$arm" && cp "$E/$arm/$arm/cube_modes.json" "$R/$arm/" && echo "modes of $arm: $R/$arm/cube_modes.json"
     done;;
   *) echo "unknown step $step: train, gauge, eval or modes"; exit 2;;
 esac

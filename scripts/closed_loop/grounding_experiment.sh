@@ -24,16 +24,6 @@ for arm in "$@"; do
     *) echo "unknown arm $arm (see docs/closed_loop_protocol_grounding.md, section 3)"; exit 2;;
   esac
   case $arm in *_ddim50) results=docs/closed_loop_results/dp_tc200_s40000;; *) results=docs/closed_loop_results/dp_tc200_s41000;; esac
-  for part in "$results/${arm}_parts"/*/; do  # finished parts committed by an earlier session
-    [ -f "$part/run_meta.json" ] || continue
-    kept="$G/$arm/parts/$(basename "$part")"
-    [ -f "$kept/run_meta.json" ] || { mkdir -p "$kept" && cp "$part/eval_info.json" "$part/run_meta.json" "$kept/"; }
-  done
   # shellcheck disable=SC2086  # the flags are words
-  run_arm $G/$arm $seed $n $flags
-  rc=$?
-  condition=${flags#--conditions }; condition=${condition%% *}
-  if [ $rc -eq 0 ] && [ -f "$G/$arm/$condition/eval_info.json" ]; then
-    mkdir -p "$results/$arm" && cp "$G/$arm/$condition/eval_info.json" "$G/$arm/$condition/run_meta.json" "$results/$arm/"
-  fi
+  run_kept_arm $results $arm $G/$arm $seed $n $flags
 done
