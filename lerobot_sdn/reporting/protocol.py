@@ -45,17 +45,18 @@ def success_line(arm: Run, reference: Run, p: float | None = None) -> str:
             f"-{pairs.lost} of {pairs.pairs}, exact McNemar {p_text}")
 
 
+def success_rate(successes: int, episodes: int) -> str:
+    """``10/100 (10.0% [5.5, 17.4])``: a success count with its rate and Wilson 95% interval."""
+    low, high = wilson_interval(successes, episodes)
+    return f"{successes}/{episodes} ({100 * successes / episodes:.1f}% [{100 * low:.1f}, {100 * high:.1f}])"
+
+
 def common_seed_success(arm: Run, reference: Run) -> str:
     """Both arms' success on the seeds both ran, with Wilson intervals: what a paired difference between arms of
     different sizes (a 100-seed diagnostic against a 200-seed base) is a difference of."""
     treated, base = paired_values(arm, reference, "success")
-    rates = []
-    for run, outcomes in ((arm, treated), (reference, base)):
-        wins = int(sum(outcomes))
-        low, high = wilson_interval(wins, len(outcomes))
-        rates.append(f"{run.label} {wins}/{len(outcomes)} ({100 * wins / len(outcomes):.1f}% [{100 * low:.1f}, "
-                     f"{100 * high:.1f}])")
-    return f"On the {len(base)} seeds both ran: {rates[0]}, {rates[1]}"
+    return (f"On the {len(base)} seeds both ran: {arm.label} {success_rate(int(sum(treated)), len(treated))}, "
+            f"{reference.label} {success_rate(int(sum(base)), len(base))}")
 
 
 def above(arm: Run, reference: Run, p: float | None = None) -> bool:
