@@ -25,6 +25,9 @@ from lerobot_sdn.reporting.merge import Part, merge_infos, merged_candidate_line
 RUN_META = "run_meta.json"
 """Written last into a finished part: the lerobot-eval argv it ran, wall seconds, host, start time."""
 
+RECORD_FLAG = "--policy.sdn.record_candidates"
+"""lerobot-eval's flag that writes ``sdn_candidates.jsonl``."""
+
 
 class PartMismatchError(ValueError):
     """A finished part evaluated with another command than the run needs."""
@@ -112,14 +115,18 @@ def with_flags(argv: list[str], flags: dict[str, str]) -> list[str]:
 def merge_run(part_dirs: list[Path], out: Path) -> dict:
     """Write the run that ``part_dirs`` (finished parts of one arm on consecutive seed ranges) make together into
     ``out``, which must not exist (:mod:`lerobot_sdn.reporting.merge`): ``eval_info.json``, the candidates when
-    every part recorded them, the first part's candidate fan, and ``run_meta.json`` whose ``argv`` is the one
-    lerobot-eval call the parts stand for, with each part's own metadata under ``parts``. Returns the merged
-    ``overall``. Parts that do not make one run raise ``ValueError`` (:class:`UnevenCandidatesError` when only
-    some recorded their candidates)."""
+    every part has them, the first part's candidate fan, and ``run_meta.json`` whose ``argv`` is the one
+    lerobot-eval call the parts stand for, with each part's own metadata under ``parts`` (and under
+    ``candidates_not_kept`` the parts that recorded candidates whose file is gone: parts restored from a commit,
+    which keeps the small results and not the candidates). Returns the merged ``overall``. Parts that do not make
+    one run raise ``ValueError`` (:class:`UnevenCandidatesError` when only some were evaluated recording their
+    candidates)."""
     parts = [Part(str(folder), int(run_flag(folder, "--seed")), json.loads((folder / "eval_info.json").read_text()))
              for folder in part_dirs]  # a part's name is its folder
+    metas = {folder: json.loads((folder / RUN_META).read_text()) for folder in part_dirs}
     recorded = [(folder / CANDIDATES_FILE).is_file() for folder in part_dirs]
-    if any(recorded) and not all(recorded):
+    asked = [flag_value(metas[folder]["argv"], RECORD_FLAG) == "true" for folder in part_dirs]
+    if any(recorded) and not all(recorded) and not all(asked):
         missing = [str(folder) for folder, has in zip(part_dirs, recorded) if not has]
         raise UnevenCandidatesError(f"{', '.join(missing)} recorded no {CANDIDATES_FILE} but the other parts did")
     info = merge_infos(parts)
@@ -134,12 +141,13 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
             merged.writelines(json.dumps(line) + "\n" for line in merged_candidate_lines(parts, lines_of))
     if (part_dirs[0] / FAN_FILE).is_file():
         shutil.copy(part_dirs[0] / FAN_FILE, out / FAN_FILE)
-    metas = {folder: json.loads((folder / RUN_META).read_text()) for folder in part_dirs}
     first = min(parts, key=lambda part: part.seed)
     meta = metas[Path(first.name)]
     argv = with_flags(meta["argv"], {"--seed": str(first.seed), "--output_dir": str(out),
                                      "--eval.n_episodes": str(info["overall"]["n_episodes"])})
     merged_meta = {**meta, "argv": argv, "wall_s": round(sum(m["wall_s"] for m in metas.values()), 1),
                    "parts": [{"folder": str(folder), **m} for folder, m in metas.items()]}
+    if not all(recorded) and all(asked):
+        merged_meta["candidates_not_kept"] = [str(folder) for folder, has in zip(part_dirs, recorded) if not has]
     (out / RUN_META).write_text(json.dumps(merged_meta, indent=2) + "\n")
     return info["overall"]

@@ -14,7 +14,7 @@ says how many candidates aim within ``NEAR_M`` of each.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +47,11 @@ TWO_CUBE_LABELS = ("target", "other_cube")
 NEAR_FROM_STEP = 32
 """The first replanning step whose candidates are counted for ``near``: the expert's chunk from step 0 ends before
 its descent does, up to 9 cm short of its target."""
+
+AIM_STEPS_FILE = "aim_steps.jsonl"
+"""A run's (or a part's) :class:`StepModes`, one line each, as ``run.py modes`` keeps them beside the recorded
+candidates: a few hundred bytes a step where the candidates take megabytes, so a committed part keeps these and
+its modes can be summarised on a machine that never had its candidates."""
 
 
 def aim_points(chunks: np.ndarray) -> np.ndarray:
@@ -120,6 +125,20 @@ class StepModes:
     @property
     def chosen_grounded(self) -> bool:
         return bool(self.grounded[self.chosen])
+
+
+def steps_to_lines(steps: Iterable[StepModes]) -> Iterator[dict]:
+    """:data:`AIM_STEPS_FILE` records of ``steps`` (JSON-ready)."""
+    for s in steps:
+        yield {"episode": s.episode, "step": s.step, "to_target": s.to_target.tolist(),
+               "to_other": s.to_other.tolist(), "chosen": s.chosen}
+
+
+def steps_from_lines(lines: Iterable[dict], first_episode: int = 0) -> list[StepModes]:
+    """The :class:`StepModes` of :data:`AIM_STEPS_FILE` records, their episodes shifted by ``first_episode`` (a
+    part's episode 0 is the whole run's ``first_episode``)."""
+    return [StepModes(line["episode"] + first_episode, line["step"], np.asarray(line["to_target"]),
+                      np.asarray(line["to_other"]), line["chosen"]) for line in lines]
 
 
 def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) -> dict[str, float | int]:

@@ -21,7 +21,8 @@ run_arm() {
 }
 
 # run_kept_arm RESULTS ARM OUT SEED N FLAGS...: run_arm OUT, going on from the parts an earlier session committed
-# under RESULTS/ARM_parts/ (copied back into OUT/parts/ first, so that a new machine does not run them again), and
+# under RESULTS/ARM_parts/ (their results and, for an arm recording candidates, aim_steps.jsonl, copied back into
+# OUT/parts/ first, so that a new machine does not run them again), and
 # once every part is merged, its eval_info.json and run_meta.json copied to RESULTS/ARM/ (commit both folders).
 # FLAGS start with --conditions CONDITION: the merged run is OUT/CONDITION.
 run_kept_arm() {
@@ -30,7 +31,9 @@ run_kept_arm() {
   for part in "$results/${arm}_parts"/*/; do
     [ -f "$part/run_meta.json" ] || continue
     kept="$out/parts/$(basename "$part")"
-    [ -f "$kept/run_meta.json" ] || { mkdir -p "$kept" && cp "$part/eval_info.json" "$part/run_meta.json" "$kept/"; }
+    [ -f "$kept/run_meta.json" ] && continue
+    mkdir -p "$kept" && cp "$part/eval_info.json" "$part/run_meta.json" "$kept/"
+    [ -f "$part/aim_steps.jsonl" ] && cp "$part/aim_steps.jsonl" "$kept/"
   done
   run_arm "$out" "$@"
   rc=$?

@@ -41,8 +41,9 @@ case $step in
     done;;
   modes)
     for arm in sdn_full sdn_grounding sdn_smoothness; do
-      .venv/bin/python scripts/closed_loop/run.py modes --run "$E/$arm/$arm" > /dev/null &&
-        mkdir -p "$R/$arm" && cp "$E/$arm/$arm/cube_modes.json" "$R/$arm/" && echo "modes of $arm: $R/$arm/cube_modes.json"
+      # from the parts' aim steps (run.py eval keeps them per part; committed parts bring theirs)
+      .venv/bin/python scripts/closed_loop/run.py modes --run "$E/$arm/parts"/*/ --out "$R/$arm" > /dev/null &&
+        echo "modes of $arm: $R/$arm/cube_modes.json"
     done;;
   *) echo "unknown step $step: train, gauge, eval or modes"; exit 2;;
 esac

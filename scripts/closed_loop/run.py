@@ -16,6 +16,7 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py curve --log DIR.log [DIR.leg2.log ... --resumed-from STEP ...] --log-freq 100 --csv CSV [--plot PNG]
                                    # lerobot-train's loss curve, joined over resumed legs
     run.py modes --run DIR/sdn_full   # decoy or two-cube run: grounded share among all candidates vs SDN's picks
+    run.py modes --run DIR/parts/sdn_full_s* --out RESULTS/sdn_full   # the same over an arm's parts
 
 Every run writes ``run_meta.json`` (argv, wall seconds, host, start time) next to lerobot's outputs.
 Run with MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1.
@@ -30,6 +31,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from lerobot_sdn.experiments.closed_loop import (
@@ -53,11 +55,15 @@ from lerobot_sdn.envs.configs import GYM_TASKS
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.aim_modes import (
+    AIM_STEPS_FILE,
     APPROACH_STEPS,
     DECOY_LABELS,
     TWO_CUBE_LABELS,
+    StepModes,
     mode_places,
     step_modes,
+    steps_from_lines,
+    steps_to_lines,
     summarize,
 )
 from lerobot_sdn.reporting.plots import plot_paired, plot_training_curve
@@ -172,37 +178,25 @@ def merge_run(part_dirs: list[Path], out: Path) -> dict:
         raise SystemExit(f"--parts: {error}") from None
 
 
-def evaluate_in_parts(spec: EvalSpec, part_size: int, run: Callable[[list[str], Path], float] = run_logged) -> None:
-    """``spec`` evaluated in parts (:func:`part_specs`) and merged into ``spec.output_dir``, going on where a
-    killed call stopped (:func:`lerobot_sdn.evaluation.parts.evaluate_in_parts`)."""
-    specs = [(eval_command(part), part.output_dir) for part in part_specs(spec, part_size)]
-    try:
-        parts.evaluate_in_parts(specs, spec.output_dir, spec.condition, run)
-    except parts.PartMismatchError as error:
-        raise SystemExit(f"{error}; remove that part or choose another --out") from None
-
-
-def aim_modes(run_dir: Path) -> tuple[str, dict]:
-    """The run's task and the modes of its recorded candidates (``--sdn record_candidates=true``): on TransferCube
-    the cube vs the decoy region, on a two-cube task the episode's target cube vs the other one. Episode ``i`` is
-    seed ``--seed + i``, from which the env draws the objects' poses (and the target, on the instruction task);
-    candidates are unnormalised with the evaluated checkpoint's own postprocessor."""
+def recorded_steps(run_dir: Path) -> list[StepModes]:
+    """The modes of the run's recorded candidates (``--sdn record_candidates=true``), episodes numbered within the
+    run, kept in ``<run>/aim_steps.jsonl`` and read from there when it exists (a committed part has no candidates):
+    on TransferCube the cube vs the decoy region, on a two-cube task the episode's target cube vs the other one.
+    Episode ``i`` is seed ``--seed + i``, from which the env draws the objects' poses (and the target, on the
+    instruction task); candidates are unnormalised with the evaluated checkpoint's own postprocessor."""
+    kept = run_dir / AIM_STEPS_FILE
+    if kept.is_file():
+        with kept.open() as lines:
+            return steps_from_lines(json.loads(line) for line in lines)
     import numpy as np
     import torch
     from lerobot.processor import PolicyProcessorPipeline
     from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
 
-
     candidates = run_dir / CANDIDATES_FILE
     if not candidates.exists():
         raise SystemExit(f"{candidates}: no recorded candidates; evaluate with --sdn record_candidates=true")
-    seed = int(run_flag(run_dir, "--seed"))
-    gym_id = run_flag(run_dir, "--env.task")
-    task = GYM_TASKS.get(gym_id)
-    if task not in MODES_FILES:
-        readable = sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)
-        raise SystemExit(f"{run_dir}: --env.task={gym_id} has no second mode to classify against; run.py modes "
-                         f"reads runs of {readable}")
+    task, seed = moded_task(run_dir), int(run_flag(run_dir, "--seed"))
     postprocessor = PolicyProcessorPipeline.from_pretrained(
         run_flag(run_dir, "--policy.path"), config_filename="policy_postprocessor.json",
         to_transition=policy_action_to_transition, to_output=transition_to_policy_action)
@@ -211,11 +205,70 @@ def aim_modes(run_dir: Path) -> tuple[str, dict]:
         return postprocessor(torch.from_numpy(chunks)).numpy()
 
     with candidates.open() as lines:
-        modes = step_modes((json.loads(line) for line in lines), lambda episode: mode_places(task, seed + episode),
+        steps = step_modes((json.loads(line) for line in lines), lambda episode: mode_places(task, seed + episode),
                            to_env_units)
-    if not modes:
-        raise SystemExit(f"{candidates}: no replanning step before env step {APPROACH_STEPS} was recorded")
-    return task, summarize(modes, DECOY_LABELS if task == "transfer_cube" else TWO_CUBE_LABELS)
+    kept.write_text("".join(json.dumps(line) + "\n" for line in steps_to_lines(steps)))
+    return steps
+
+
+def moded_task(run_dir: Path) -> str:
+    """The run's task, refused unless it has a second mode to classify candidates against."""
+    gym_id = run_flag(run_dir, "--env.task")
+    task = GYM_TASKS.get(gym_id)
+    if task not in MODES_FILES:
+        readable = sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)
+        raise SystemExit(f"{run_dir}: --env.task={gym_id} has no second mode to classify against; run.py modes "
+                         f"reads runs of {readable}")
+    return task
+
+
+def aim_modes(run_dirs: list[Path]) -> tuple[str, dict]:
+    """The task and the modes summary of one run's candidates, or of the parts of one arm (consecutive seeds of
+    one task and checkpoint, each with its candidates or its kept steps), episodes numbered from the first seed."""
+    def same(flag: str) -> str:
+        values = {run_flag(run_dir, flag) for run_dir in run_dirs}
+        if len(values) > 1:
+            raise SystemExit(f"--run: the runs have different {flag} ({', '.join(sorted(values))}); pass the parts "
+                             "of one arm")
+        return values.pop()
+
+    if len(run_dirs) > 1:
+        same("--policy.path")
+        same("--env.task")
+    seeds = {run_dir: int(run_flag(run_dir, "--seed")) for run_dir in run_dirs}
+    first = min(seeds.values())
+    steps, seen = [], set()
+    for run_dir in sorted(run_dirs, key=seeds.get):
+        mine = [replace(s, episode=s.episode + seeds[run_dir] - first) for s in recorded_steps(run_dir)]
+        overlap = seen & {(s.episode, s.step) for s in mine}
+        if overlap:
+            raise SystemExit(f"--run: {run_dir} repeats seed {first + min(overlap)[0]} of another run; pass each "
+                             "part once")
+        seen |= {(s.episode, s.step) for s in mine}
+        steps += mine
+    if not steps:
+        raise SystemExit(f"--run: no replanning step before env step {APPROACH_STEPS} was recorded")
+    task = moded_task(run_dirs[0])
+    return task, summarize(steps, DECOY_LABELS if task == "transfer_cube" else TWO_CUBE_LABELS)
+
+
+def run_part(argv: list[str], out_dir: Path) -> float:
+    """:func:`run_logged`, then, for a part that recorded candidates on a task with a second mode, its kept steps
+    (:func:`recorded_steps`): what a committed part keeps of its candidates."""
+    seconds = run_logged(argv, out_dir)
+    if (out_dir / CANDIDATES_FILE).is_file() and GYM_TASKS.get(parts.flag_value(argv, "--env.task")) in MODES_FILES:
+        recorded_steps(out_dir)
+    return seconds
+
+
+def evaluate_in_parts(spec: EvalSpec, part_size: int, run: Callable[[list[str], Path], float] = run_part) -> None:
+    """``spec`` evaluated in parts (:func:`part_specs`) and merged into ``spec.output_dir``, going on where a
+    killed call stopped (:func:`lerobot_sdn.evaluation.parts.evaluate_in_parts`)."""
+    specs = [(eval_command(part), part.output_dir) for part in part_specs(spec, part_size)]
+    try:
+        parts.evaluate_in_parts(specs, spec.output_dir, spec.condition, run)
+    except parts.PartMismatchError as error:
+        raise SystemExit(f"{error}; remove that part or choose another --out") from None
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -281,8 +334,10 @@ def main(argv: list[str] | None = None) -> None:
     curve.add_argument("--csv", type=Path, required=True)
     curve.add_argument("--log-freq", type=int, required=True, help="the run's --log_freq (run_meta.json's argv)")
     curve.add_argument("--plot", type=Path, default=None)
-    modes = sub.add_parser("modes", help=f"writes <run>/{' or '.join(sorted(set(MODES_FILES.values())))}")
-    modes.add_argument("--run", type=Path, required=True, help=f"an SDN run's folder (with {CANDIDATES_FILE})")
+    modes = sub.add_parser("modes", help=f"writes <out>/{' or '.join(sorted(set(MODES_FILES.values())))}")
+    modes.add_argument("--run", type=Path, nargs="+", required=True,
+                       help=f"an SDN run's folder (with {CANDIDATES_FILE} or {AIM_STEPS_FILE}), or the parts of one arm")
+    modes.add_argument("--out", type=Path, default=None, help="where the summary goes (default: the one --run)")
     args = parser.parse_args(argv)
 
     if args.command == "train":
@@ -344,8 +399,15 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{len(args.parts)} parts, {overall['n_episodes']} episodes (seeds {overall['parts'][0]['seed']}-"
               f"{overall['parts'][0]['seed'] + overall['n_episodes'] - 1}) -> {args.out}")
     elif args.command == "modes":
-        task, summary = aim_modes(args.run)
-        (args.run / MODES_FILES[task]).write_text(json.dumps(summary, indent=2) + "\n")
+        if args.out is None and len(args.run) > 1:
+            parser.error("modes of several parts need --out (the arm's folder)")
+        try:
+            task, summary = aim_modes(args.run)
+        except ValueError as error:  # a run_meta.json without a flag the modes need
+            raise SystemExit(f"--run: {error}") from None
+        out = args.out or args.run[0]
+        out.mkdir(parents=True, exist_ok=True)
+        (out / MODES_FILES[task]).write_text(json.dumps(summary, indent=2) + "\n")
         print(json.dumps(summary, indent=2))
     else:
         runs = arm_runs(args.out)

@@ -122,6 +122,42 @@ def test_summary_weighs_episodes_equally_and_ignores_steps_after_the_approach():
                                                                        "neither": 0.75}
 
 
+CHECKPOINT = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
+
+
+def recorded_lines(task: str, run_seed: int) -> list[dict]:
+    """Recorded candidates of a hand-made run of six episodes, two of which replan: four candidates per step, two
+    from the expert's own trajectory and two from its other mode's, normalised as the committed checkpoint's
+    preprocessor does (lerobot's MIN_MAX: [min, max] -> [-1, 1]). Episode 5 picks the other mode at steps 0 and
+    160 (160 is after the approach)."""
+    stats = load_file(CHECKPOINT / "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
+    low, high = stats["action.min"].numpy(), stats["action.max"].numpy()
+    lines = []
+    picks = {0: [0, 0, 0, 0, 0, 0], 5: [1, 0, 0, 0, 0, 1]}
+    for episode, chosen in picks.items():
+        seed = run_seed + episode
+        real, other = joint_trajectory(task, seed), second_mode(task, seed)
+        for step, pick in zip((0, 32, 64, 96, 128, 160), chosen):
+            chunks = [2 * (actions[step : step + 64] - low) / (high - low) - 1 for actions in (real, other, other, real)]
+            lines.append({"task_group": "aloha", "task_id": 0, "episode_ix": episode, "step": step, "chosen": pick,
+                          "positives": np.stack(chunks).round(5).tolist()})
+    return lines
+
+
+def write_recorded_run(run_dir: Path, gym_id: str, seed: int, episodes: int, lines: list[dict]) -> Path:
+    run_dir.mkdir(parents=True)
+    (run_dir / "sdn_candidates.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    argv = ["lerobot-eval", f"--policy.path={CHECKPOINT}", f"--env.task={gym_id}", f"--seed={seed}",
+            f"--eval.n_episodes={episodes}"]
+    (run_dir / "run_meta.json").write_text(json.dumps({"argv": argv}))
+    return run_dir
+
+
+def run_modes(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(RUN), "modes", *args], capture_output=True, text=True,
+                          env={**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}, timeout=300)
+
+
 @pytest.mark.parametrize(("gym_id", "task", "written"), [
     ("AlohaTransferCube-v0", "transfer_cube", "decoy_modes.json"),
     ("AlohaTransferCubeInstruction-v0", "transfer_cube_instruction", "cube_modes.json"),
@@ -130,31 +166,8 @@ def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path, gym_id,
     """``run.py modes`` on a hand-made run: the committed checkpoint's postprocessor turns the recorded normalised
     candidates back into joint targets, the episode's seed (--seed + episode) gives the objects (and, on the
     instruction task, which cube is the target: seeds 3 and 8 name different cubes)."""
-    checkpoint = Path(__file__).resolve().parents[2] / "docs/closed_loop_results/dp_tc200/checkpoint"
-    stats = load_file(checkpoint / "policy_postprocessor_step_0_unnormalizer_processor.safetensors")
-    low, high = stats["action.min"].numpy(), stats["action.max"].numpy()
-
-    def normalised(chunk):  # lerobot's MIN_MAX: [min, max] -> [-1, 1]
-        return 2 * (chunk - low) / (high - low) - 1
-
-    run_seed, lines = 3, []
-    picks = {0: [0, 0, 0, 0, 0, 0], 5: [1, 0, 0, 0, 0, 1]}  # episode 5 (seed 8) picks the other mode at 0 and 160
-    for episode, chosen in picks.items():
-        seed = run_seed + episode
-        real, other = joint_trajectory(task, seed), second_mode(task, seed)
-        for step, pick in zip((0, 32, 64, 96, 128, 160), chosen):
-            chunks = [normalised(actions[step : step + 64]) for actions in (real, other, other, real)]
-            lines.append({"task_group": "aloha", "task_id": 0, "episode_ix": episode, "step": step, "chosen": pick,
-                          "positives": np.stack(chunks).round(5).tolist()})
-    run_dir = tmp_path / "sdn_full"
-    run_dir.mkdir()
-    (run_dir / "sdn_candidates.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
-    argv = ["lerobot-eval", f"--policy.path={checkpoint}", f"--env.task={gym_id}", f"--seed={run_seed}",
-            "--eval.n_episodes=6"]
-    (run_dir / "run_meta.json").write_text(json.dumps({"argv": argv}))
-
-    done = subprocess.run([sys.executable, str(RUN), "modes", "--run", str(run_dir)], capture_output=True,
-                          text=True, env={**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}, timeout=300)
+    run_dir = write_recorded_run(tmp_path / "sdn_full", gym_id, 3, 6, recorded_lines(task, 3))
+    done = run_modes("--run", str(run_dir))
     assert done.returncode == 0, done.stderr[-3000:]
     summary = json.loads((run_dir / written).read_text())
     # step 160 is after the approach; half the candidates aim at the target; picks: 5/5 and 4/5 grounded
@@ -162,6 +175,33 @@ def test_run_modes_classifies_recorded_candidates_in_env_units(tmp_path, gym_id,
     assert summary["share_all_episodes"] == pytest.approx(0.5)
     assert summary["share_picked_episodes"] == pytest.approx(0.9)
     assert summary["picked_minus_all"] == pytest.approx(0.4)
+
+
+def test_run_modes_of_an_arms_parts_equal_the_whole_runs_also_from_their_kept_steps(tmp_path):
+    """The same six episodes as two parts of three (seeds 3-5 and 6-8, each numbering its episodes from 0): the
+    summary over the parts is the whole run's; once a part's aim steps are kept, its candidates are not needed
+    (a committed part has none)."""
+    gym_id, task = "AlohaTransferCubeDistractor-v0", "transfer_cube_distractor"
+    lines = recorded_lines(task, 3)
+    whole = write_recorded_run(tmp_path / "whole", gym_id, 3, 6, lines)
+    early = write_recorded_run(tmp_path / "parts/a", gym_id, 3, 3, [line for line in lines if line["episode_ix"] < 3])
+    late = write_recorded_run(tmp_path / "parts/b", gym_id, 6, 3, [
+        {**line, "episode_ix": line["episode_ix"] - 3} for line in lines if line["episode_ix"] >= 3])
+    assert run_modes("--run", str(whole)).returncode == 0
+    done = run_modes("--run", str(late), str(early), "--out", str(tmp_path / "arm"))
+    assert done.returncode == 0, done.stderr[-3000:]
+    expected = json.loads((whole / "cube_modes.json").read_text())
+    assert json.loads((tmp_path / "arm/cube_modes.json").read_text()) == expected
+    for part in (early, late):
+        assert (part / "aim_steps.jsonl").is_file()
+        (part / "sdn_candidates.jsonl").unlink()
+    assert run_modes("--run", str(early), str(late), "--out", str(tmp_path / "again")).returncode == 0
+    assert json.loads((tmp_path / "again/cube_modes.json").read_text()) == expected
+    done = run_modes("--run", str(early), str(early), "--out", str(tmp_path / "twice"))
+    assert done.returncode == 1 and done.stderr.strip().splitlines()[-1] == (
+        f"--run: {early} repeats seed 3 of another run; pass each part once")
+    done = run_modes("--run", str(early), str(late))
+    assert done.returncode == 2 and "modes of several parts need --out" in done.stderr
 
 
 def test_run_modes_without_recorded_candidates_says_how_to_record(tmp_path):

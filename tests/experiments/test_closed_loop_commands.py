@@ -331,6 +331,57 @@ def test_merge_joins_parts_into_one_run_and_refuses_a_partial_set_of_candidate_f
         "every part with the same --sdn flags")
 
 
+def test_merge_of_parts_that_recorded_candidates_some_restored_without_them_says_which(tmp_path):
+    """Parts evaluated with --policy.sdn.record_candidates=true, one of them restored from a commit (results and
+    run_meta.json, no candidates): the merge is the run without merged candidates, and its run_meta.json names the
+    parts whose candidates were not kept."""
+    import json
+
+    from test_reporting import hand_part
+
+    from lerobot_sdn.evaluation.parts import merge_run
+
+    folders = []
+    for part, candidates in ((hand_part("a", 100, [True, False], [[10.0], [30.0]], [1.0, 0.0]), False),
+                             (hand_part("b", 102, [True], [[20.0]], [1.0]), True)):
+        folder = tmp_path / part.name / "sdn_full"
+        folder.mkdir(parents=True)
+        (folder / "eval_info.json").write_text(json.dumps(part.info))
+        argv = ["lerobot-eval", f"--seed={part.seed}", f"--eval.n_episodes={part.n_episodes}",
+                "--policy.sdn.record_candidates=true", f"--output_dir={folder}"]
+        (folder / "run_meta.json").write_text(json.dumps({"argv": argv, "wall_s": 60.0}))
+        if candidates:
+            (folder / "sdn_candidates.jsonl").write_text(json.dumps({"episode_ix": 0, "step": 0}) + "\n")
+        folders.append(folder)
+    overall = merge_run(folders, tmp_path / "whole")
+    assert overall["n_episodes"] == 3 and not (tmp_path / "whole/sdn_candidates.jsonl").exists()
+    meta = json.loads((tmp_path / "whole/run_meta.json").read_text())
+    assert meta["candidates_not_kept"] == [str(folders[0])]
+
+
+def test_a_part_that_recorded_candidates_on_a_two_cube_task_keeps_its_aim_steps(tmp_path):
+    """run.py eval's part runner: after lerobot-eval (here a stand-in that writes one recorded step), the part's
+    aim steps are written beside its candidates; without the record flag's file, or on a task without a second
+    mode, none are."""
+    import json
+    import sys
+
+    from test_aim_modes import CHECKPOINT, recorded_lines
+
+    runner = load_runner()
+    line = recorded_lines("transfer_cube_distractor", 3)[0]
+    write = ("import pathlib, sys; out = pathlib.Path(sys.argv[1].split('=', 1)[1]); out.mkdir(parents=True); "
+             f"(out / 'sdn_candidates.jsonl').write_text({json.dumps(json.dumps(line))} + '\\n')")
+    for gym_id, kept in (("AlohaTransferCubeDistractor-v0", True), ("AlohaInsertion-v0", False)):
+        out = tmp_path / gym_id
+        argv = [sys.executable, "-c", write, f"--output_dir={out}", f"--policy.path={CHECKPOINT}",
+                f"--env.task={gym_id}", "--seed=3"]
+        runner.run_part(argv, out)
+        assert (out / "run_meta.json").is_file() and (out / "aim_steps.jsonl").is_file() == kept
+    steps = [json.loads(row) for row in (tmp_path / "AlohaTransferCubeDistractor-v0/aim_steps.jsonl").open()]
+    assert [(row["episode"], row["step"], row["chosen"], len(row["to_target"])) for row in steps] == [(0, 0, 0, 4)]
+
+
 def load_runner():
     import importlib.util
 
