@@ -4,6 +4,7 @@
 # finished part of 25 seeds):
 #   contaminated_experiment.sh train              recording, conversion, training, export (one core, ~4 h)
 #   contaminated_experiment.sh gauge              base at 10 and 50 DDIM steps on the tuning seeds 5000-5049
+#                                                 (committed as dp_tcd200_wrong30/tune/gauge_ddim{10,50}[_parts])
 #   contaminated_experiment.sh eval ARM [ARM ...] base | sdn_full | sdn_grounding | sdn_smoothness | masked_input
 #   contaminated_experiment.sh modes              cube_modes.json of the three SDN arms
 # One evaluating process per core.
@@ -23,7 +24,8 @@ case $step in
   gauge)
     for steps in 10 50; do
       # shellcheck disable=SC2086  # the flags are words
-      run_arm outputs/closed_loop/eval/contaminated_gauge_ddim$steps 5000 50 --conditions base $TASK \
+      run_kept_arm docs/closed_loop_results/dp_tcd200_wrong30/tune gauge_ddim$steps \
+        outputs/closed_loop/eval/contaminated_gauge_ddim$steps 5000 50 --conditions base $TASK \
         --policy num_inference_steps=$steps
     done;;
   eval)
