@@ -99,7 +99,8 @@ class DiffusionArch:
     """Denoising steps at inference."""
 
     use_amp: bool = True
-    """Train with bfloat16 autocast (lerobot-train's ``use_amp``; AMX makes it ~1.7x faster on this CPU)."""
+    """Train with bfloat16 autocast (lerobot-train's ``use_amp``): ~1.7x faster than float32 on a CPU with AMX,
+    ~2x slower on one without native bfloat16 (no AMX or avx512_bf16), which then trains with ``False``."""
 
     def flags(self, steps: int, lr: float, warmup_steps: int) -> list[str]:
         """``--policy.*`` flags of lerobot-train for a new policy of this architecture (lerobot's cosine

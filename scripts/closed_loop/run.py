@@ -284,6 +284,9 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--save-freq", type=int, default=TrainSpec.save_freq)
     train.add_argument("--lr", type=float, default=TrainSpec.lr)
     train.add_argument("--warmup-steps", type=int, default=TrainSpec.warmup_steps)
+    train.add_argument("--amp", choices=["true", "false"], default=None,
+                       help="diffusion: bfloat16 autocast (default true, the recipe's); false on a CPU without "
+                            "native bfloat16 (no AMX or avx512_bf16), where autocast is about 2x slower than float32")
     train.add_argument("--init-checkpoint", type=Path, default=None,
                        help="start from this .../pretrained_model instead of random weights")
     resume = sub.add_parser("resume")
@@ -343,7 +346,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.command == "train":
         if args.arch == "smolvla" and args.vlm is None:
             parser.error("--arch smolvla needs --vlm (scripts/closed_loop/make_smolvla_vlm.py writes one)")
-        arch = SmolVLAArch(args.vlm) if args.arch == "smolvla" else DiffusionArch()
+        if args.arch == "smolvla" and args.amp is not None:
+            parser.error("--amp sets the Diffusion Policy's bfloat16 autocast; the reduced SmolVLA trains in float32")
+        arch = SmolVLAArch(args.vlm) if args.arch == "smolvla" else DiffusionArch(
+            use_amp=DiffusionArch.use_amp if args.amp is None else args.amp == "true")
         spec = TrainSpec(args.dataset, args.out, arch, steps=args.steps, batch_size=args.batch_size,
                          save_freq=args.save_freq, lr=args.lr, warmup_steps=args.warmup_steps,
                          init_checkpoint=args.init_checkpoint)

@@ -6,6 +6,9 @@
 #
 #   scripts/closed_loop/train_policy.sh DATASET POLICY [record_expert_dataset.py flags ...]
 #
+# AMP=false trains without bfloat16 autocast, on a CPU without native bfloat16 (no amx_bf16 or avx512_bf16 in
+# /proc/cpuinfo), where autocast is about 2x slower than float32; a resumed run keeps the setting it started with.
+#
 # writes outputs/closed_loop/datasets/DATASET_240x320[_mp4], outputs/closed_loop/train/POLICY (loss curve:
 # run.py curve) and the evaluated export docs/closed_loop_results/POLICY/checkpoint (commit it). The recording
 # flags name the task and the demos' mix, e.g. `--task AlohaTransferCube-v0 --decoy-share 0.4` (dp_decoy40).
@@ -36,7 +39,7 @@ if [ ! -d "$TRAIN/checkpoints/last" ]; then
   stage "training $TRAIN from scratch"
   rm -rf "$TRAIN"
   $PY $RUN train --arch diffusion --dataset "$MP4" --out "$TRAIN" --steps 20000 --batch-size 16 --lr 1e-4 \
-    --warmup-steps 500 --save-freq 2500
+    --warmup-steps 500 --save-freq 2500 ${AMP:+--amp "$AMP"}
 elif [ ! -f "$FINAL/model.safetensors" ]; then
   stage "resuming $TRAIN from $(readlink "$TRAIN/checkpoints/last")"
   $PY $RUN resume --out "$TRAIN"

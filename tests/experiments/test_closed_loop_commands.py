@@ -123,6 +123,20 @@ def test_diffusion_recipe_is_plain_lerobot_train_flags():
                  "--policy.drop_n_last_frames=32", "--policy.down_dims=[64,128,256]", "--policy.use_amp=true",
                  "--batch_size=16", "--steps=20000", "--policy.optimizer_lr=0.0001"):
         assert flag in argv, flag
+    float32 = train_command(TrainSpec(Path("data"), Path("out"), DiffusionArch(use_amp=False)))
+    assert "--policy.use_amp=false" in float32 and "--policy.use_amp=true" not in float32
+
+
+def test_train_amp_is_the_diffusion_policys_and_refused_for_smolvla(tmp_path):
+    import subprocess
+    import sys
+
+    run = Path(__file__).resolve().parents[2] / "scripts/closed_loop/run.py"
+    done = subprocess.run([sys.executable, str(run), "train", "--arch", "smolvla", "--vlm", str(tmp_path),
+                           "--dataset", str(tmp_path), "--out", str(tmp_path / "out"), "--amp", "false"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip().splitlines()[-1].endswith(
+        "--amp sets the Diffusion Policy's bfloat16 autocast; the reduced SmolVLA trains in float32")
 
 
 def test_evaluation_camera_is_the_checkpoints(tmp_path):
