@@ -2,7 +2,8 @@
 # A Diffusion Policy trained here with dp_tc200's recipe, end to end on one core: 200 scripted demos recorded at
 # 240x320 (PNG), converted to mp4, 20000 training steps, exported. Every stage is skipped when its result exists,
 # so running it again after a killed session goes on where it stopped (the training from its last checkpoint).
-# On the project's 2-core machine: recording ~40 min, conversion ~8 min, training ~3 h of one core.
+# On the project's 2-core machine: recording ~40-65 min, conversion ~8-13 min, training ~3 h of one core with AMX,
+# ~12 h without native bfloat16 (AMP=false, below). Checkpoints every 1000 steps.
 #
 #   scripts/closed_loop/train_policy.sh DATASET POLICY [record_expert_dataset.py flags ...]
 #
@@ -39,7 +40,7 @@ if [ ! -d "$TRAIN/checkpoints/last" ]; then
   stage "training $TRAIN from scratch"
   rm -rf "$TRAIN"
   $PY $RUN train --arch diffusion --dataset "$MP4" --out "$TRAIN" --steps 20000 --batch-size 16 --lr 1e-4 \
-    --warmup-steps 500 --save-freq 2500 ${AMP:+--amp "$AMP"}
+    --warmup-steps 500 --save-freq 1000 ${AMP:+--amp "$AMP"}  # a checkpoint within every hour of a slow CPU
 elif [ ! -f "$FINAL/model.safetensors" ]; then
   stage "resuming $TRAIN from $(readlink "$TRAIN/checkpoints/last")"
   $PY $RUN resume --out "$TRAIN"
