@@ -15,6 +15,8 @@ import contextlib
 import faulthandler
 import logging
 import os
+import signal
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -89,7 +91,12 @@ Evaluate = Callable[[Shard, Callable[[int], None]], ShardResult]
 
 def _run(evaluate: Evaluate, shard: Shard, counter: Any) -> ShardResult:
     """The Ray task of one shard, in a worker process of its own: a native crash writes its Python stack to the
-    shard's log (the file stays open until the process ends)."""
+    shard's log (the file stays open until the process ends). Ray stops a running task (a refused arm's other
+    shards) with a KeyboardInterrupt, which needs Python's SIGINT handler; a comparison started in the background
+    (``nohup ... &``) passes its workers SIGINT ignored, and the stopped shard would then fail with a TypeError
+    instead, so the worker puts the handler back."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     shard.log.parent.mkdir(parents=True, exist_ok=True)
     faulthandler.enable(file=open(shard.log, "a"))  # noqa: SIM115
     return evaluate(shard, lambda done: counter.report.remote(shard.name, done))

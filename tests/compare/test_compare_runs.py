@@ -4,6 +4,7 @@ shard, and one with other settings is refused; a shard that raises or dies is re
 line."""
 
 import json
+import signal
 from pathlib import Path
 
 import pytest
@@ -89,6 +90,44 @@ def test_two_local_workers_merge_into_one_shard_per_arm_and_a_rerun_keeps_or_ref
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert line.startswith(f"error: --output_dir: {out.resolve()}/shards/base/s1000-1000: is a finished shard of "
                            "seeds 1000-1000, which this run's shards (seeds 1000-1001 by --shard_size) do not tile")
+
+
+def test_a_refused_arms_running_shard_is_stopped_also_when_started_in_the_background(tmp_path):
+    """Under `nohup ... &` this process, Ray and its workers get SIGINT ignored, and Ray's cancel of a running
+    task (its KeyboardInterrupt) then did nothing: the refused arm's other shard ran to its end and counted as
+    finished. Here that shard has started (it says so in a file) before its sibling reports the invalid setting."""
+    from lerobot_sdn.compare.engine import run_shards
+
+    config = CompareConfig(arms="base,sdn", output_dir=tmp_path, n_episodes=2, shard_size=1, workers=2)
+    shards = [shard for shard in plan_shards(config, ["--policy.path=ckpt"]) if shard.arm == "sdn"]
+    started, ended = str(tmp_path / "started"), str(tmp_path / "ended")
+
+    def refuse_once_the_other_runs(shard, progress):
+        import time
+        from pathlib import Path
+
+        from lerobot_sdn.compare.evaluate import ShardResult
+
+        if shard.first_seed == 1000:
+            while not Path(started).exists():
+                time.sleep(0.2)
+            return ShardResult(config_error="sdn.masking.detector: cannot load it; name a local folder")
+        Path(started).touch()
+        time.sleep(20)
+        Path(ended).touch()
+        return ShardResult(info={"seed": shard.first_seed}, meta={})
+
+    finished = []
+    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        failures = run_shards(shards, config, on_finished=lambda shard, result: finished.append(shard.name),
+                              on_progress=lambda done: None, evaluate=refuse_once_the_other_runs)
+    finally:
+        signal.signal(signal.SIGINT, sigint)
+    assert [failure.line() for failure in failures] == [
+        f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found by sdn seeds 1000-1000; "
+        f"log: {shards[0].log})"]
+    assert finished == [] and not Path(ended).exists()
 
 
 def test_a_shard_that_raises_or_dies_is_retried_once_then_named_in_one_line(local_ray, tmp_path):
