@@ -124,9 +124,9 @@ def test_a_refused_arms_running_shard_is_stopped_also_when_started_in_the_backgr
                               on_progress=lambda done: None, evaluate=refuse_once_the_other_runs)
     finally:
         signal.signal(signal.SIGINT, sigint)
-    assert [failure.line() for failure in failures] == [
-        f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found by sdn seeds 1000-1000; "
-        f"log: {shards[0].log})"]
+    refused = (f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found by sdn seeds "
+               f"1000-1000; log: {shards[0].log})")
+    assert [failure.line() for failure in failures] == [refused]
     assert finished == [] and not Path(ended).exists()
 
 
