@@ -93,8 +93,8 @@ def _run(evaluate: Evaluate, shard: Shard, counter: Any) -> ShardResult:
     """The Ray task of one shard, in a worker process of its own: a native crash writes its Python stack to the
     shard's log (the file stays open until the process ends). Ray stops a running task (a refused arm's other
     shards) with a KeyboardInterrupt, which needs Python's SIGINT handler; a comparison started in the background
-    (``nohup ... &``) passes its workers SIGINT ignored, and the stopped shard would then fail with a TypeError
-    instead, so the worker puts the handler back."""
+    (``nohup ... &``) passes its workers SIGINT ignored, and the stopped shard then runs on to its end (or fails
+    with a TypeError) instead, so the worker puts the handler back."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     shard.log.parent.mkdir(parents=True, exist_ok=True)

@@ -134,11 +134,10 @@ def steps_to_lines(steps: Iterable[StepModes]) -> Iterator[dict]:
                "to_other": s.to_other.tolist(), "chosen": s.chosen}
 
 
-def steps_from_lines(lines: Iterable[dict], first_episode: int = 0) -> list[StepModes]:
-    """The :class:`StepModes` of :data:`AIM_STEPS_FILE` records, their episodes shifted by ``first_episode`` (a
-    part's episode 0 is the whole run's ``first_episode``)."""
-    return [StepModes(line["episode"] + first_episode, line["step"], np.asarray(line["to_target"]),
-                      np.asarray(line["to_other"]), line["chosen"]) for line in lines]
+def steps_from_lines(lines: Iterable[dict]) -> list[StepModes]:
+    """The :class:`StepModes` of :data:`AIM_STEPS_FILE` records."""
+    return [StepModes(line["episode"], line["step"], np.asarray(line["to_target"]), np.asarray(line["to_other"]),
+                      line["chosen"]) for line in lines]
 
 
 def summarize(steps: list[StepModes], labels: tuple[str, str] = DECOY_LABELS) -> dict[str, float | int]:

@@ -211,11 +211,16 @@ def recorded_steps(run_dir: Path) -> list[StepModes]:
     return steps
 
 
+def has_modes(gym_id: str | None) -> bool:
+    """Whether the task has a second mode to classify candidates against."""
+    return GYM_TASKS.get(gym_id) in MODES_FILES
+
+
 def moded_task(run_dir: Path) -> str:
     """The run's task, refused unless it has a second mode to classify candidates against."""
     gym_id = run_flag(run_dir, "--env.task")
     task = GYM_TASKS.get(gym_id)
-    if task not in MODES_FILES:
+    if not has_modes(gym_id):
         readable = sorted(k for k, v in GYM_TASKS.items() if v in MODES_FILES)
         raise SystemExit(f"{run_dir}: --env.task={gym_id} has no second mode to classify against; run.py modes "
                          f"reads runs of {readable}")
@@ -225,16 +230,11 @@ def moded_task(run_dir: Path) -> str:
 def aim_modes(run_dirs: list[Path]) -> tuple[str, dict]:
     """The task and the modes summary of one run's candidates, or of the parts of one arm (consecutive seeds of
     one task and checkpoint, each with its candidates or its kept steps), episodes numbered from the first seed."""
-    def same(flag: str) -> str:
+    for flag in ("--policy.path", "--env.task") if len(run_dirs) > 1 else ():
         values = {run_flag(run_dir, flag) for run_dir in run_dirs}
         if len(values) > 1:
             raise SystemExit(f"--run: the runs have different {flag} ({', '.join(sorted(values))}); pass the parts "
                              "of one arm")
-        return values.pop()
-
-    if len(run_dirs) > 1:
-        same("--policy.path")
-        same("--env.task")
     seeds = {run_dir: int(run_flag(run_dir, "--seed")) for run_dir in run_dirs}
     first = min(seeds.values())
     steps, seen = [], set()
@@ -256,7 +256,7 @@ def run_part(argv: list[str], out_dir: Path) -> float:
     """:func:`run_logged`, then, for a part that recorded candidates on a task with a second mode, its kept steps
     (:func:`recorded_steps`): what a committed part keeps of its candidates."""
     seconds = run_logged(argv, out_dir)
-    if (out_dir / CANDIDATES_FILE).is_file() and GYM_TASKS.get(parts.flag_value(argv, "--env.task")) in MODES_FILES:
+    if (out_dir / CANDIDATES_FILE).is_file() and has_modes(parts.flag_value(argv, "--env.task")):
         recorded_steps(out_dir)
     return seconds
 

@@ -99,8 +99,9 @@ def gauge(results: Path, shift: str) -> tuple[list[str], float | None]:
         missing.insert(0, "dp_tc200/tune/rule_020000/base")
     if missing:
         return [f"not ready: {', '.join(missing)} incomplete or not merged"], None
-    lines = ["| level | base on seeds 5000-5099 |", "| --- | --- |", f"| 0 (unshifted) | {success_rate(successes(unshifted), GAUGE_EPISODES)} |"]
-    lines += [f"| {level} | {success_rate(successes(run), GAUGE_EPISODES)} |" for level, run in runs.items()]
+    lines = ["| level | base on seeds 5000-5099 |", "| --- | --- |"]
+    lines += [f"| {name} | {success_rate(successes(run), GAUGE_EPISODES)} |"
+              for name, run in (("0 (unshifted)", unshifted), *runs.items())]
     choice = choose_level({0: successes(unshifted)} | {level: successes(run) for level, run in runs.items()})
     lines += ["", f"Chosen by rule {choice.rule} ({choice.note}): {shift}={choice.level:g}."]
     if choice.rule == 4:
@@ -199,13 +200,12 @@ def report(results: Path) -> str:
             compared[shift] = runs
     if len(compared) < len(SHIFTS):
         return "\n".join(sections)  # each shift's tests are Holm-adjusted over both: they wait for both
-    primary = holm([success_pairs(runs["sdn_full"], runs["base"]).p_value for runs in compared.values()])
-    secondary = holm([success_pairs(runs["sdn_full"], runs["sdn_smoothness"]).p_value for runs in compared.values()])
+    own = {shift: [success_pairs(runs["sdn_full"], runs[reference]).p_value for reference in ("base", "sdn_smoothness")]
+           for shift, runs in compared.items()}
+    primary, secondary = (holm([p[test] for p in own.values()]) for test in (0, 1))
     sections += ["## Tests", ""]
     for i, (shift, runs) in enumerate(compared.items()):
-        own = (success_pairs(runs["sdn_full"], runs["base"]).p_value,
-               success_pairs(runs["sdn_full"], runs["sdn_smoothness"]).p_value)
-        sections += [*shift_tests(shift, runs, main, (own[0], primary[i]), (own[1], secondary[i])), ""]
+        sections += [*shift_tests(shift, runs, main, (own[shift][0], primary[i]), (own[shift][1], secondary[i])), ""]
     light, table = (compared[shift] for shift in SHIFTS)
     sections += ["## Lighting vs table, paired on the same seeds (descriptive)", ""]
     for arm in ARMS:
