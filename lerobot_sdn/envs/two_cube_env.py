@@ -5,7 +5,9 @@ It is :class:`~lerobot_sdn.envs.aloha_fast.FastAlohaEnv` (same rendering, action
 reset places both cubes (:func:`~lerobot_sdn.envs.two_cubes.cube_poses`) and picks the episode's target cube,
 and whose step reports ``info["wrong_object"]``: the other cube was handed over. That ends the episode as a
 failure, as a success ends it in gym-aloha, so every episode ends in one of success, ``wrong_object`` or the
-time limit.
+time limit. The step also reports which cube was lifted first (``target_lifted_first``,
+``other_lifted_first``): which one the policy went for, on the instruction task whether it followed the
+instruction, also in episodes that end in neither success nor ``wrong_object``.
 """
 
 from __future__ import annotations
@@ -56,10 +58,14 @@ class TwoCubeAlohaEnv(FastAlohaEnv):
         self.task_description = self.instruction.replace(CUBE_PLACEHOLDER, self.target)
         BOX_POSE[0] = cube_poses(episode_seed)
         raw_obs = self._env.reset()
-        return self._format_raw_obs(raw_obs.observation), {"is_success": False, "wrong_object": False}
+        return self._format_raw_obs(raw_obs.observation), {"is_success": False, **self._outcome_flags()}
 
     def step(self, action):
         observation, reward, terminated, truncated, info = super().step(action)
-        wrong_object = self._env.task.wrong_object
-        info = {**info, "wrong_object": wrong_object}
-        return observation, reward, terminated or wrong_object, truncated, info
+        flags = self._outcome_flags()
+        return observation, reward, terminated or flags["wrong_object"], truncated, {**info, **flags}
+
+    def _outcome_flags(self) -> dict[str, bool]:
+        task = self._env.task
+        return {"wrong_object": task.wrong_object, "target_lifted_first": task.target_lifted_first,
+                "other_lifted_first": task.other_lifted_first}

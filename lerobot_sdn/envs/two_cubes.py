@@ -159,6 +159,10 @@ def transfer_stage(contacts: Iterable[GeomPair], cube_geom: str) -> int:
     return 0
 
 
+LIFTED_STAGES = (2, 4)
+"""The :func:`transfer_stage` values of a cube held off the table by a gripper."""
+
+
 def contact_pairs(physics) -> list[GeomPair]:
     """Geom-name pairs of a dm_control ``physics``' current contacts."""
     model = physics.model
@@ -171,7 +175,8 @@ def contact_pairs(physics) -> list[GeomPair]:
 class TwoCubeTransferTask(TransferCubeTask):
     """gym-aloha's TransferCube task on the two-cube scene: reset puts ``BOX_POSE[0]`` (both cubes, as
     :func:`cube_poses`) in ``qpos[16:30]``; the reward is :func:`transfer_stage` of :attr:`target`; the other
-    cube's stage is kept in :attr:`stages` for ``wrong_object``."""
+    cube's stage is kept in :attr:`stages` for ``wrong_object``, and the cube lifted first in
+    :attr:`first_lifted` (which cube the policy went for, whatever the episode's outcome)."""
 
     def __init__(self, random=None) -> None:
         super().__init__(random=random)
@@ -179,6 +184,9 @@ class TwoCubeTransferTask(TransferCubeTask):
         """The cube whose transfer is the success (set before each reset)."""
         self.stages = dict.fromkeys(CUBES, 0)
         """Each cube's :func:`transfer_stage` at the last reward."""
+        self.first_lifted: tuple[str, ...] = ()
+        """The cubes held off the table (stage 2 or 4) at the first reward that saw one so: one cube, or both
+        when they were lifted at the same step (then neither was chosen); empty before."""
 
     def initialize_episode(self, physics) -> None:
         # TransferCubeTask writes BOX_POSE[0] to the last 7 qpos (the blue cube here): write both cubes
@@ -191,14 +199,27 @@ class TwoCubeTransferTask(TransferCubeTask):
                 raise ValueError("two-cube reset needs BOX_POSE[0] = cube_poses(seed) (14 values)")
             physics.named.data.qpos[16:30] = BOX_POSE[0]
         self.stages = dict.fromkeys(CUBES, 0)
+        self.first_lifted = ()
         super(TransferCubeTask, self).initialize_episode(physics)
 
     def get_reward(self, physics) -> int:
         contacts = contact_pairs(physics)
         self.stages = {cube: transfer_stage(contacts, CUBE_GEOMS[cube]) for cube in CUBES}
+        if not self.first_lifted:
+            self.first_lifted = tuple(cube for cube in CUBES if self.stages[cube] in LIFTED_STAGES)
         return self.stages[self.target]
 
     @property
     def wrong_object(self) -> bool:
         """Whether the last reward saw the non-target cube handed over."""
         return self.stages[other_cube(self.target)] == 4
+
+    @property
+    def target_lifted_first(self) -> bool:
+        """Whether the first cube lifted this episode was the target."""
+        return self.first_lifted == (self.target,)
+
+    @property
+    def other_lifted_first(self) -> bool:
+        """Whether the first cube lifted this episode was the other cube."""
+        return self.first_lifted == (other_cube(self.target),)

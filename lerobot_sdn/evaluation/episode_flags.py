@@ -1,5 +1,5 @@
-"""Per-episode outcomes that an env reports in its step ``info`` besides success (``wrong_object`` of the
-two-cube tasks), recorded during lerobot-eval's rollouts.
+"""Per-episode outcomes that an env reports in its step ``info`` besides success (``wrong_object`` and which
+cube was lifted first, of the two-cube tasks), recorded during lerobot-eval's rollouts.
 
 lerobot's ``rollout`` returns actions, rewards, successes and dones, never the envs' ``info``.
 :func:`recording_flags` wraps a vector env's ``step`` for one rollout and keeps, per step and env, each flag
@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-EPISODE_FLAGS = ("wrong_object",)
+EPISODE_FLAGS = ("wrong_object", "target_lifted_first", "other_lifted_first")
 """Boolean ``info`` entries recorded per episode (each is also a field of ``EpisodeMetrics``)."""
 
 

@@ -47,6 +47,8 @@ class EpisodeMetrics:
         wrong_object: the env handed over an object that is not the target (the two-cube tasks, which end the
             episode there); ``None`` where the env does not report it
             (:mod:`lerobot_sdn.evaluation.episode_flags`).
+        target_lifted_first, other_lifted_first: the first cube held off the table was the target / the other
+            one (both ``False``: none was lifted, or both at once); ``None`` as ``wrong_object``.
     """
 
     n_steps: int
@@ -64,6 +66,8 @@ class EpisodeMetrics:
     mean_candidates: float | None = None
     success: bool | None = None
     wrong_object: bool | None = None
+    target_lifted_first: bool | None = None
+    other_lifted_first: bool | None = None
 
 
 def executed_lengths(done: Tensor) -> list[int]:
@@ -172,6 +176,7 @@ def aggregate(episodes: Sequence[EpisodeMetrics], replan_seconds: Sequence[float
     }
     for name in EPISODE_FLAGS:
         summary.update(_flag_rate(episodes, name))
+    summary.update(_target_first_share(summary))
     summary.update({name: mean_of([getattr(e, name) for e in episodes]) for name in MEANS})
     summary["latency"] = None if replan_seconds is None else latency_summary(replan_seconds)
     summary["masking_latency"] = None if masking_seconds is None else latency_summary(masking_seconds)
@@ -190,6 +195,20 @@ def _flag_rate(episodes: Sequence[EpisodeMetrics], name: str) -> dict[str, Any]:
     low, high = wilson_interval(sum(values), len(values))
     return {f"n_{name}": sum(values), f"pc_{name}": 100 * sum(values) / len(values),
             f"pc_{name}_ci95": [100 * low, 100 * high]}
+
+
+def _target_first_share(summary: dict[str, Any]) -> dict[str, Any]:
+    """Of the episodes that lifted one cube first, the share whose first cube was the target
+    (``pc_target_first_of_lifted``, with ``n_lifted_first`` and the Wilson interval): which cube the policy went
+    for, whether or not it then handed it over; on the instruction task the instruction-following rate, 50% for
+    a policy blind to the instruction. ``None`` unless every episode reports both lift flags."""
+    target, other = summary["n_target_lifted_first"], summary["n_other_lifted_first"]
+    if target is None or other is None or target + other == 0:
+        return {"n_lifted_first": None if target is None or other is None else 0,
+                "pc_target_first_of_lifted": None, "pc_target_first_of_lifted_ci95": None}
+    low, high = wilson_interval(target, target + other)
+    return {"n_lifted_first": target + other, "pc_target_first_of_lifted": 100 * target / (target + other),
+            "pc_target_first_of_lifted_ci95": [100 * low, 100 * high]}
 
 
 def episode_rows(episodes: Sequence[EpisodeMetrics]) -> list[dict[str, Any]]:
@@ -212,6 +231,9 @@ def format_summary(name: str, summary: dict[str, Any]) -> str:
     if summary.get("pc_wrong_object") is not None:
         parts.append(f"wrong object {summary['pc_wrong_object']:.1f}% ({summary['n_wrong_object']}/"
                      f"{summary['n_episodes']})")
+    if summary.get("pc_target_first_of_lifted") is not None:
+        parts.append(f"target lifted first {summary['pc_target_first_of_lifted']:.1f}% of the "
+                     f"{summary['n_lifted_first']} episodes that lifted one cube first")
     if latency is not None:
         parts.append(
             f"latency mean {_fmt(latency['mean_ms'], '.1f')} p50 {_fmt(latency['p50_ms'], '.1f')} "

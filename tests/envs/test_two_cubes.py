@@ -1,6 +1,7 @@
 """Two-cube TransferCube (``AlohaTransferCubeDistractor-v0`` / ``...Instruction-v0``): the scene against
-gym-aloha's TransferCube, the success and ``wrong_object`` rule on hand-set states, the poses, the
-instruction, the scripted expert handing over either cube, and recording wrong-object demonstrations."""
+gym-aloha's TransferCube, the success and ``wrong_object`` rule on hand-set states, the first-lifted cube, the
+poses, the instruction, the scripted expert handing over either cube, and recording wrong-object
+demonstrations."""
 
 import mujoco
 import numpy as np
@@ -9,14 +10,16 @@ from gym_aloha.constants import ASSETS_DIR
 from gym_aloha.tasks.sim import BOX_POSE, TransferCubeTask
 from gym_aloha.utils import sample_box_pose
 
+from lerobot_sdn.envs import two_cubes
 from lerobot_sdn.envs.aloha_fast import make_joint_env
 from lerobot_sdn.envs.configs import AlohaFastEnv
-from lerobot_sdn.envs.scripted_expert import expert_succeeds, joint_trajectory
+from lerobot_sdn.envs.scripted_expert import expert_succeeds, joint_trajectory, planned_poses
 from lerobot_sdn.envs.two_cube_env import TwoCubeAlohaEnv
 from lerobot_sdn.envs.two_cubes import (
     BLUE_REGION,
     CUBE_QPOS,
     RED_REGION,
+    TwoCubeTransferTask,
     blue_pose,
     cube_poses,
     instructed_cube,
@@ -79,6 +82,50 @@ def test_success_and_wrong_object_from_hand_set_states():
     # the instruction task with the blue cube named: the same two states with the verdicts exchanged
     assert _judge("transfer_cube_instruction", "blue", swapped)[:2] == (4, False)
     assert _judge("transfer_cube_instruction", "blue", held)[:2] == (0, True)
+
+
+def _first_lift_flags(monkeypatch, target: str, steps: list[list[tuple[str, str]]]) -> list[tuple[bool, bool]]:
+    """(target_lifted_first, other_lifted_first) after each reward of a task whose contacts are ``steps``."""
+    task = TwoCubeTransferTask()
+    task.target = target
+    flags = []
+    for contacts in steps:
+        monkeypatch.setattr(two_cubes, "contact_pairs", lambda physics, contacts=contacts: contacts)
+        task.get_reward(physics=None)
+        flags.append((task.target_lifted_first, task.other_lifted_first))
+    return flags
+
+
+def test_the_first_cube_lifted_is_remembered_and_a_tie_names_neither(monkeypatch):
+    touched, red_up, blue_up = [(RIGHT, "red_box"), ("red_box", "table")], [("red_box", RIGHT)], [("blue_box", LEFT)]
+    # touching on the table is no lift; the red cube lifted first stays first after it drops and blue is lifted
+    assert _first_lift_flags(monkeypatch, "red", [touched, red_up, [], blue_up]) == [
+        (False, False), (True, False), (True, False), (True, False)]
+    assert _first_lift_flags(monkeypatch, "blue", [touched, red_up, blue_up]) == [
+        (False, False), (False, True), (False, True)]
+    # both lifted at the same step: neither was chosen, and nothing later changes that
+    assert _first_lift_flags(monkeypatch, "red", [red_up + blue_up, red_up]) == [(False, False), (False, False)]
+
+
+@pytest.mark.parametrize("go_for", ["target", "other"])
+def test_env_reports_the_cube_the_expert_lifted_first(go_for):
+    seed = 1  # instructed_cube(1) is blue
+    env = TwoCubeAlohaEnv("transfer_cube_instruction", obs_type="pixels_agent_pos", observation_height=24,
+                          observation_width=32)
+    _, info = env.reset(seed=seed)
+    assert (info["target_lifted_first"], info["other_lifted_first"]) == (False, False)
+    cube = "blue" if go_for == "target" else "red"
+    actions = joint_trajectory("transfer_cube_instruction", seed,
+                               plan_poses=planned_poses("transfer_cube_instruction", seed, cube))
+    seen = []
+    for action in actions:
+        _, _, terminated, _, info = env.step(action)
+        seen.append((info["target_lifted_first"], info["other_lifted_first"]))
+        if terminated:
+            break
+    assert terminated and seen[0] == (False, False)
+    assert seen[-1] == ((True, False) if go_for == "target" else (False, True))
+    assert (info["is_success"], info["wrong_object"]) == ((True, False) if go_for == "target" else (False, True))
 
 
 def test_two_cube_model_is_transfer_cube_plus_a_copy_of_its_cube():

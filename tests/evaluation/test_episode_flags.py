@@ -70,6 +70,25 @@ def test_aggregate_reports_the_wrong_object_rate_when_every_episode_has_it():
     assert partial["pc_wrong_object"] is None and "wrong object" not in format_summary("overall", partial)
 
 
+def test_aggregate_reports_which_cube_was_lifted_first_among_the_episodes_that_lifted_one():
+    def lifted(target, other):
+        return EpisodeMetrics(n_steps=3, jerk_rms=None, jerk_rms_per_s3=None, atv=None, atv_per_s=None,
+                              success=False, target_lifted_first=target, other_lifted_first=other)
+
+    # three went for the target, one for the other cube, one lifted none (or both at once): 3 of 4
+    episodes = [lifted(True, False)] * 3 + [lifted(False, True), lifted(False, False)]
+    summary = aggregate(episodes, None)
+    assert (summary["n_target_lifted_first"], summary["n_other_lifted_first"], summary["n_lifted_first"]) == (3, 1, 4)
+    assert summary["pc_target_first_of_lifted"] == 75.0
+    assert summary["pc_target_first_of_lifted_ci95"] == pytest.approx([100 * b for b in wilson_interval(3, 4)])
+    assert "target lifted first 75.0% of the 4 episodes that lifted one cube first" in format_summary("o", summary)
+    none_lifted = aggregate([lifted(False, False)] * 2, None)
+    assert (none_lifted["n_lifted_first"], none_lifted["pc_target_first_of_lifted"]) == (0, None)
+    unreported = aggregate([*episodes, lifted(None, None)], None)
+    assert (unreported["n_lifted_first"], unreported["pc_target_first_of_lifted"]) == (None, None)
+    assert "lifted first" not in format_summary("o", unreported)
+
+
 class ReplayPolicy(torch.nn.Module):
     """Plays fixed per-env action sequences, one step per ``select_action`` call."""
 
@@ -129,3 +148,5 @@ def test_lerobot_rollout_reports_wrong_object_per_episode_and_overall(monkeypatc
     assert rows[1]["n_steps"] < 400  # handing over the wrong cube ended the episode
     overall = info["overall"]["sdn_metrics"]
     assert (overall["n_wrong_object"], overall["pc_wrong_object"], overall["pc_success"]) == (1, 50.0, 50.0)
+    assert [(row["target_lifted_first"], row["other_lifted_first"]) for row in rows] == [(True, False), (False, True)]
+    assert (overall["n_lifted_first"], overall["pc_target_first_of_lifted"]) == (2, 50.0)
