@@ -73,6 +73,8 @@ class RecordingSummary:
     distractor_share: float = 0.0
     wrong_object_seeds: list[int] | None = None
     """Seeds of the episodes that hand over the non-target cube (two-cube tasks)."""
+    camera_zoom: float = 1.0
+    """The env's ``camera_zoom`` the frames were rendered with (evaluate with the same)."""
 
 
 def is_decoy_episode(index: int, share: float) -> bool:
@@ -104,6 +106,7 @@ def record_expert_dataset(
     use_videos: bool = False,
     decoy_share: float = 0.0,
     distractor_share: float = 0.0,
+    camera_zoom: float = 1.0,
 ) -> RecordingSummary:
     """Write ``episodes`` successful expert episodes to a new LeRobotDataset at ``root`` (must not exist).
 
@@ -130,7 +133,7 @@ def record_expert_dataset(
         use_videos=use_videos,
     )
     env = gym.make(f"{GYM_NAMESPACE}/{gym_task}", obs_type="pixels_agent_pos", observation_height=height,
-                   observation_width=width, task_description=instruction).unwrapped
+                   observation_width=width, task_description=instruction, camera_zoom=camera_zoom).unwrapped
     mocap_model = load_mocap_model(task_name)
     seeds, skipped, decoys, wrong_object_seeds = [], [], {}, []
     seed = first_seed
@@ -168,7 +171,7 @@ def record_expert_dataset(
         root=str(root), repo_id=repo_id, gym_task=gym_task, instruction=instruction, image_hw=(height, width),
         episodes=len(seeds), frames=dataset.num_frames, seeds=seeds, skipped_seeds=skipped,
         seconds=round(time.perf_counter() - start, 1), decoy_share=decoy_share, decoy_targets=decoys or None,
-        distractor_share=distractor_share, wrong_object_seeds=wrong_object_seeds or None,
+        distractor_share=distractor_share, wrong_object_seeds=wrong_object_seeds or None, camera_zoom=camera_zoom,
     )
     (Path(root) / "expert_recording.json").write_text(json.dumps(asdict(summary), indent=2) + "\n")
     return summary
@@ -190,11 +193,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--distractor-share", type=float, default=0.0,
                         help="two-cube tasks: share of episodes that hand over the non-target cube, spread "
                         "evenly")
+    parser.add_argument("--camera-zoom", type=float, default=1.0,
+                        help="the env's camera_zoom: the centre 1/Z of the camera's view (evaluate with "
+                        "--env.camera_zoom=Z)")
     args = parser.parse_args(argv)
     summary = record_expert_dataset(
         args.root, episodes=args.episodes, gym_task=args.task, repo_id=args.repo_id, height=args.height,
         width=args.width, instruction=args.instruction, first_seed=args.first_seed, use_videos=args.videos,
-        decoy_share=args.decoy_share, distractor_share=args.distractor_share,
+        decoy_share=args.decoy_share, distractor_share=args.distractor_share, camera_zoom=args.camera_zoom,
     )
     print(f"{summary.episodes} episodes ({len(summary.decoy_targets or {})} decoys, "
           f"{len(summary.wrong_object_seeds or [])} wrong-object), {summary.frames} frames -> "

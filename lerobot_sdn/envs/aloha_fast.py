@@ -9,7 +9,11 @@ render at any resolution: about 4 steps/s. This variant changes rendering only:
 * it renders at ``--env.observation_height/width``, which lerobot's ``aloha`` config declares but never passes
   to gym-aloha (stock observations are always 480x640);
 * with ``--env.light_shift`` / ``--env.table_shift`` it renders a shifted scene: other lighting, another table
-  colour (:mod:`lerobot_sdn.envs.scene_shift`).
+  colour (:mod:`lerobot_sdn.envs.scene_shift`);
+* with ``--env.camera_zoom=z`` its camera sees the centre 1/z of gym-aloha's view, in height and width
+  (:func:`zoom_cameras`): at ``h x w`` that is the centre ``h x w`` crop of a ``z h x z w`` render, so a policy
+  that takes no crop of its own (SmolVLA) sees what a cropping one (the Diffusion Policy's ``crop_shape``) does,
+  at the resolution of the larger render, and the simulator's masks come from the same camera.
 
 The physics (XML model, control, reset, reward) is gym-aloha's own, so a state trajectory is bit-identical to
 the stock env's for the same seed and actions. The env is built inside ``gym.make`` from a gym id that
@@ -19,6 +23,7 @@ the stock env's for the same seed and actions. The env is built inside ``gym.mak
 from __future__ import annotations
 
 import collections
+import math
 
 from dm_control import mujoco
 from dm_control.mujoco.wrapper import MjModel
@@ -27,7 +32,11 @@ from gym_aloha.constants import ASSETS_DIR, DT
 from gym_aloha.env import AlohaEnv as GymAlohaEnv
 from gym_aloha.tasks.sim import InsertionTask, TransferCubeTask
 
-from lerobot_sdn.envs.configs import TASK_DESCRIPTIONS, AlohaFastEnv  # noqa: F401 - AlohaFastEnv: its config
+from lerobot_sdn.envs.configs import (  # noqa: F401 - AlohaFastEnv: its config
+    TASK_DESCRIPTIONS,
+    AlohaFastEnv,
+    check_camera_zoom,
+)
 from lerobot_sdn.envs.scene_shift import SceneShift
 from lerobot_sdn.envs.two_cubes import TwoCubeTransferTask, two_cube_model
 
@@ -94,6 +103,19 @@ def load_physics_without_shadows(xml_name: str) -> mujoco.Physics:
     return physics
 
 
+def zoom_cameras(model, zoom: float, cameras: tuple[str, ...] = OBSERVED_CAMERAS) -> None:
+    """Narrow ``cameras``' vertical field of view in ``model`` (a dm_control ``Physics.model``) so that they see
+    the centre ``1 / zoom`` of their view in each direction. MuJoCo derives the horizontal field from the render's
+    aspect ratio, so for the same ``h x w`` both shrink by ``zoom``: every pixel's ray is that of the matching
+    pixel of the centre crop of a ``zoom h x zoom w`` render. Zoom 1 writes nothing."""
+    if zoom == 1:
+        return
+    for camera in cameras:
+        index = model.name2id(camera, "camera")
+        half = math.radians(model.cam_fovy[index]) / 2
+        model.cam_fovy[index] = math.degrees(2 * math.atan(math.tan(half) / zoom))
+
+
 def make_joint_env(
     task_name: str, height: int, width: int, cameras: tuple[str, ...] = OBSERVED_CAMERAS
 ) -> control.Environment:
@@ -120,16 +142,19 @@ class FastAlohaEnv(GymAlohaEnv):
     ``task``): gym-aloha has none, so lerobot-eval sends an empty string, and in an async vector env its
     attribute probe raises inside the worker, which shuts the worker down and fails the first step.
 
-    ``light_shift`` / ``table_shift`` shift the scene it renders (:mod:`lerobot_sdn.envs.scene_shift`).
+    ``light_shift`` / ``table_shift`` shift the scene it renders (:mod:`lerobot_sdn.envs.scene_shift`),
+    ``camera_zoom`` narrows its camera (:func:`zoom_cameras`).
     """
 
     def __init__(self, task: str, *args, task_description: str | None = None, light_shift: int = 0,
-                 table_shift: int = 0, **kwargs) -> None:
+                 table_shift: int = 0, camera_zoom: float = 1.0, **kwargs) -> None:
         self.scene_shift = SceneShift(light_shift, table_shift)  # before the parent's __init__ builds the task
+        self.camera_zoom = check_camera_zoom(camera_zoom)
         super().__init__(task, *args, **kwargs)
         self.task_description = task_description if task_description is not None else TASK_DESCRIPTIONS[task]
 
     def _make_env_task(self, task_name: str) -> control.Environment:
         env = make_joint_env(task_name, self.observation_height, self.observation_width)
         self.scene_shift.apply(env.physics.model)
+        zoom_cameras(env.physics.model, self.camera_zoom)
         return env

@@ -15,6 +15,7 @@ import gymnasium as gym
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
 from lerobot_sdn.envs.scene_shift import SceneShift
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
 """Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0``,
@@ -58,6 +59,15 @@ def check_instruction(task: str, task_description: str | None) -> None:
                 f"env.task_description: the instruction task names each episode's cube in it, so it needs "
                 f"{CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out"
             )
+
+
+def check_camera_zoom(zoom: object) -> float:
+    """``zoom`` as a float; the one-line error unless it is a finite number of at least 1."""
+    if isinstance(zoom, bool) or not isinstance(zoom, int | float) or not 1 <= zoom < float("inf"):
+        raise SDNConfigError("env.camera_zoom", f"must be a finite number of at least 1, got {zoom!r}",
+                             "leave it out (or 1) for gym-aloha's camera, or give the factor to crop by, e.g. "
+                             "1.875 for the centre 128x160 of a 240x320 view")
+    return float(zoom)
 
 
 def register_gym_ids() -> None:
@@ -107,6 +117,13 @@ class AlohaFastEnv(AlohaEnv):
     """Table colour shift level, 0-4 (:mod:`lerobot_sdn.envs.scene_shift`): the table's dark grey moved toward a
     pale wood by a quarter per level; 0: the training scene."""
 
+    camera_zoom: float = 1.0
+    """At least 1: the camera sees the centre ``1 / camera_zoom`` of gym-aloha's view in height and width, the
+    centre ``observation_height x observation_width`` crop of a render ``camera_zoom`` times larger
+    (``aloha_fast.zoom_cameras``); 1: gym-aloha's camera. E.g. 1.875 at 128x160 is the centre crop of a
+    240x320 camera that the Diffusion Policy here takes (``crop_shape``), for a policy without a crop of its
+    own."""
+
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:
             raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
@@ -116,6 +133,7 @@ class AlohaFastEnv(AlohaEnv):
                 raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
         check_instruction(GYM_TASKS[self.task], self.task_description)
         SceneShift(self.light_shift, self.table_shift)  # refuses a level that does not exist
+        check_camera_zoom(self.camera_zoom)
         super().__post_init__()
 
     @property
@@ -137,4 +155,5 @@ class AlohaFastEnv(AlohaEnv):
             "task_description": self.task_description,
             "light_shift": self.light_shift,
             "table_shift": self.table_shift,
+            "camera_zoom": self.camera_zoom,
         }
