@@ -35,9 +35,6 @@ class SmolVLAArch:
     vlm_dir: Path
     """SmolVLM definition (``scripts/closed_loop/make_smolvla_vlm.py``): sizes, tokenizer, processor."""
 
-    image_size: int = 128
-    """Square side SmolVLA pads the camera to; must equal the SmolVLM vision ``image_size``."""
-
     num_vlm_layers: int = 4
     """VLM layers kept (= the SmolVLM text depth: all of them)."""
 
@@ -49,6 +46,12 @@ class SmolVLAArch:
 
     num_steps: int = 10
     """Flow-matching Euler steps at inference."""
+
+    @property
+    def image_size(self) -> int:
+        """Square side SmolVLA pads the camera to: the SmolVLM definition's vision ``image_size``, which its
+        position embeddings are made for."""
+        return json.loads((Path(self.vlm_dir) / "config.json").read_text())["vision_config"]["image_size"]
 
     def flags(self, steps: int, lr: float, warmup_steps: int) -> list[str]:
         """``--policy.*`` flags of lerobot-train for a new policy of this architecture."""

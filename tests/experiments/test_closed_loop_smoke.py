@@ -48,7 +48,8 @@ def test_demos_train_and_evaluate_with_and_without_sdn(tmp_path):
     run([sys.executable, str(SCRIPTS / "closed_loop" / "make_smolvla_vlm.py"), "--out", str(vlm), "--instruction",
          INSTRUCTION, "--image-size", "32", "--patch-size", "16", "--vision-hidden", "32", "--vision-layers", "1",
          "--text-hidden", "64", "--text-layers", "2"])
-    arch = SmolVLAArch(vlm, image_size=32, num_vlm_layers=2, chunk_size=10, n_action_steps=5, num_steps=2)
+    arch = SmolVLAArch(vlm, num_vlm_layers=2, chunk_size=10, n_action_steps=5, num_steps=2)
+    assert arch.image_size == 32  # the definition's, which SmolVLA pads the camera to
     train = TrainSpec(tmp_path / "demos", tmp_path / "train", arch, steps=2, batch_size=2, warmup_steps=1,
                       save_freq=2)
     run(train_command(train))
