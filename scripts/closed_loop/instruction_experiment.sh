@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Issue #24's instruction-following VLA (docs/closed_loop.md, section 9), step by step; every step goes on from
+# where a killed one stopped (the recording and conversion are redone, the training resumes from its last
+# checkpoint, evaluations from their last finished part of 25 seeds):
+#   instruction_experiment.sh record                 400 scripted demos on AlohaTransferCubeInstruction-v0 (each
+#                                                    seed names its cube), the zoomed 128x160 camera, then mp4
+#   instruction_experiment.sh train ATTEMPT          one training attempt of the reduced SmolVLA (below)
+#   instruction_experiment.sh tune ATTEMPT STEP      base on the tuning seeds 5000-5049 at checkpoint STEP (6 digits)
+# One process per core. Every evaluation passes the recording's camera (CAMERA): a checkpoint evaluated on
+# another camera sees other images.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+export MUJOCO_GL=egl OMP_NUM_THREADS=1 LP_NUM_THREADS=1 HF_HUB_OFFLINE=1
+PY=.venv/bin/python
+RUN=scripts/closed_loop/run.py
+TASK=AlohaTransferCubeInstruction-v0
+ZOOM=1.875  # the centre 128x160 of the 240x320 camera, the Diffusion Policy's crop (docs/closed_loop.md, section 1)
+PNG=outputs/closed_loop/datasets/instruction400_zoom128x160
+MP4=${PNG}_mp4
+CAMERA="--env camera_zoom=$ZOOM"
+stage() { echo "$(date -u +%FT%TZ) $*"; }
+
+# The attempts, each one lever more than the one before (what each gave: docs/closed_loop.md, section 9).
+#   zoom160: the cube at the Diffusion Policy's resolution (zoomed camera), padded to 160x160, 8-pixel patches
+#            (20x20 patches, 100 image tokens after SmolVLM's pixel shuffle), VLM 256 wide x 4 layers
+attempt_vlm() {
+  case $1 in
+    zoom160) echo "--image-size 160 --patch-size 8 --vision-hidden 128 --vision-layers 2 --text-hidden 256 --text-layers 4";;
+    *) echo "unknown attempt $1: zoom160" >&2; exit 2;;
+  esac
+}
+attempt_train() {
+  case $1 in
+    zoom160) echo "--steps 20000 --batch-size 8 --lr 3e-4 --warmup-steps 500 --save-freq 1000";;
+  esac
+}
+
+step=${1:?record, train or tune}; shift
+case $step in
+  record)
+    if [ ! -f "$PNG/expert_recording.json" ]; then
+      stage "recording $PNG"
+      rm -rf "$PNG"
+      $PY scripts/record_expert_dataset.py --root "$PNG" --episodes 400 --height 128 --width 160 \
+        --camera-zoom $ZOOM --task $TASK  # the env's instruction, "transfer the {cube} cube" per seed
+    fi
+    if ! grep -q observation.images.top "$MP4/meta/stats.json" 2>/dev/null; then
+      stage "converting to $MP4"
+      rm -rf "$MP4"
+      $PY $RUN video --dataset "$PNG" --out "$MP4"
+    fi
+    stage "recorded: $MP4";;
+  train)
+    attempt=${1:?ATTEMPT}
+    vlm=outputs/closed_loop/vlm_$attempt
+    train=outputs/closed_loop/train/smolvla_instruction_$attempt
+    # shellcheck disable=SC2046  # the attempt's flags are words
+    [ -f "$vlm/config.json" ] || $PY scripts/closed_loop/make_smolvla_vlm.py --out "$vlm" \
+      --instruction "transfer the red cube" --instruction "transfer the blue cube" $(attempt_vlm "$attempt")
+    if [ ! -d "$train/checkpoints/last" ]; then
+      stage "training $train from scratch"
+      rm -rf "$train"
+      # shellcheck disable=SC2046
+      $PY $RUN train --arch smolvla --vlm "$vlm" --dataset "$MP4" --out "$train" $(attempt_train "$attempt")
+    else
+      stage "resuming $train from $(readlink "$train/checkpoints/last")"
+      $PY $RUN resume --out "$train"
+    fi
+    stage "trained: $train";;
+  tune)
+    attempt=${1:?ATTEMPT}; at=${2:?checkpoint STEP, e.g. 020000}
+    checkpoint=outputs/closed_loop/train/smolvla_instruction_$attempt/checkpoints/$at/pretrained_model
+    # shellcheck disable=SC2086  # the camera's flags are words
+    $PY $RUN eval --checkpoint "$checkpoint" --out "outputs/closed_loop/eval/instruction_tune/${attempt}_$at" \
+      --conditions base --task $TASK --n-episodes 50 --seed 5000 --part-size 25 $CAMERA;;
+  *) echo "unknown step $step: record, train or tune"; exit 2;;
+esac
