@@ -20,6 +20,10 @@ instead of the target; each is kept only if that cube is handed over first, as t
 if the target is. Every frame's ``task`` is the env's instruction of its episode (on the instruction task it
 names the target).
 
+On the instruction task half of the episodes name each cube (:func:`instruction_quota`): a seed whose cube
+already has its half is passed over (``passed_over_seeds`` in the summary), so that the policy sees both
+instructions equally often.
+
     MUJOCO_GL=egl OMP_NUM_THREADS=1 HF_HUB_OFFLINE=1 .venv/bin/python scripts/record_expert_dataset.py \
         --root outputs/closed_loop/datasets/tc_120x160 --episodes 50 --task AlohaTransferCube-v0 \
         --height 120 --width 160
@@ -46,7 +50,7 @@ from lerobot_sdn.envs.scripted_expert import (
     load_mocap_model,
     planned_poses,
 )
-from lerobot_sdn.envs.two_cubes import TWO_CUBE_TASKS, other_cube, target_cube
+from lerobot_sdn.envs.two_cubes import CUBES, TWO_CUBE_TASKS, other_cube, target_cube
 from lerobot_sdn.experiments.closed_loop import CAMERA_KEY
 
 STATE_KEY = "observation.state"
@@ -75,6 +79,16 @@ class RecordingSummary:
     """Seeds of the episodes that hand over the non-target cube (two-cube tasks)."""
     camera_zoom: float = 1.0
     """The env's ``camera_zoom`` the frames were rendered with (evaluate with the same)."""
+    passed_over_seeds: list[int] | None = None
+    """Instruction task: seeds not recorded because the cube they name already had its half of the episodes."""
+
+
+def instruction_quota(task_name: str, episodes: int) -> dict[str, int] | None:
+    """Episodes naming each cube on the instruction task (half each, the odd one for the first of
+    :data:`CUBES`); ``None`` on the tasks whose target is fixed."""
+    if task_name != "transfer_cube_instruction":
+        return None
+    return {cube: (episodes + 1 - i) // 2 for i, cube in enumerate(CUBES)}
 
 
 def is_decoy_episode(index: int, share: float) -> bool:
@@ -135,13 +149,20 @@ def record_expert_dataset(
     env = gym.make(f"{GYM_NAMESPACE}/{gym_task}", obs_type="pixels_agent_pos", observation_height=height,
                    observation_width=width, task_description=instruction, camera_zoom=camera_zoom).unwrapped
     mocap_model = load_mocap_model(task_name)
-    seeds, skipped, decoys, wrong_object_seeds = [], [], {}, []
+    seeds, skipped, decoys, wrong_object_seeds, passed_over = [], [], {}, [], []
+    quota = instruction_quota(task_name, episodes)
+    named = dict.fromkeys(CUBES, 0)
     seed = first_seed
     while len(seeds) < episodes:
+        cube = target_cube(task_name, seed) if task_name in TWO_CUBE_TASKS else None
+        if quota is not None and named[cube] >= quota[cube]:
+            passed_over.append(seed)
+            seed += 1
+            continue
         decoy = decoy_target(seed) if is_decoy_episode(len(seeds), decoy_share) else None
         wrong_cube = None
         if is_decoy_episode(len(seeds), distractor_share):
-            wrong_cube = other_cube(target_cube(task_name, seed))
+            wrong_cube = other_cube(cube)
         plan_poses = decoy if decoy is not None else planned_poses(task_name, seed, wrong_cube)
         actions = joint_trajectory(task_name, seed, mocap_model, plan_poses=plan_poses).astype(np.float32)
         if decoy is not None:
@@ -164,6 +185,8 @@ def record_expert_dataset(
         dataset.save_episode()
         if wrong_cube is not None:
             wrong_object_seeds.append(seed)
+        if cube is not None:
+            named[cube] += 1
         seeds.append(seed)
         seed += 1
     dataset.finalize()
@@ -172,6 +195,7 @@ def record_expert_dataset(
         episodes=len(seeds), frames=dataset.num_frames, seeds=seeds, skipped_seeds=skipped,
         seconds=round(time.perf_counter() - start, 1), decoy_share=decoy_share, decoy_targets=decoys or None,
         distractor_share=distractor_share, wrong_object_seeds=wrong_object_seeds or None, camera_zoom=camera_zoom,
+        passed_over_seeds=passed_over or None,
     )
     (Path(root) / "expert_recording.json").write_text(json.dumps(asdict(summary), indent=2) + "\n")
     return summary
@@ -205,7 +229,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{summary.episodes} episodes ({len(summary.decoy_targets or {})} decoys, "
           f"{len(summary.wrong_object_seeds or [])} wrong-object), {summary.frames} frames -> "
           f"{summary.root} ({summary.seconds} s); seeds {summary.seeds[0]}..{summary.seeds[-1]}, skipped "
-          f"{summary.skipped_seeds}")
+          f"{summary.skipped_seeds}, passed over {len(summary.passed_over_seeds or [])} (instruction halves)")
 
 
 if __name__ == "__main__":

@@ -275,3 +275,18 @@ def test_recording_spreads_wrong_object_demos_and_names_each_episodes_cube(tmp_p
     with pytest.raises(ValueError, match="two-cube tasks only"):
         record_expert_dataset(tmp_path / "other", episodes=1, gym_task="AlohaTransferCube-v0",
                               distractor_share=0.3)
+
+
+def test_recording_the_instruction_task_names_each_cube_in_half_of_the_episodes(tmp_path, monkeypatch):
+    from dm_control.mujoco import Physics
+    from record_expert_dataset import instruction_quota, record_expert_dataset  # scripts/ (tests/conftest.py)
+
+    assert instruction_quota("transfer_cube_instruction", 400) == {"red": 200, "blue": 200}
+    assert instruction_quota("transfer_cube_instruction", 5) == {"red": 3, "blue": 2}
+    assert instruction_quota("transfer_cube_distractor", 4) is None
+    monkeypatch.setattr(Physics, "render", _black_render)
+    # seeds 5, 6 and 7 name blue, blue, red: with 2 episodes, seed 6 would make blue's second
+    assert [instructed_cube(seed) for seed in (5, 6, 7)] == ["blue", "blue", "red"]
+    summary = record_expert_dataset(tmp_path / "demos", episodes=2, height=24, width=32, first_seed=5,
+                                    gym_task="AlohaTransferCubeInstruction-v0")
+    assert (summary.seeds, summary.passed_over_seeds, summary.skipped_seeds) == ([5, 7], [6], [])
