@@ -66,3 +66,15 @@ def assert_ends_with(output: str, *words: str) -> None:
     line = last_line(output)
     assert line.startswith("error: ") and all(word in line for word in words), output[-3000:]
     assert "Traceback" not in output, output[-3000:]
+
+
+def lerobot_eval_refusal(*flags: str) -> str:
+    """The last line of ``lerobot-eval FLAGS`` run as its console script, which must end with exit code 1 and
+    no traceback (a setting refused before anything is built)."""
+    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", *flags], env=env, capture_output=True, text=True,
+                          timeout=300, check=False)
+    output = done.stdout + done.stderr
+    assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
+    return last_line(output)
+

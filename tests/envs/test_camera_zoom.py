@@ -1,12 +1,9 @@
 """``--env.camera_zoom``: zoom 1 is today's camera bit for bit; zoom z at h x w renders exactly the centre h x w
 crop of a z-times-larger render, images and simulator masks alike, and leaves the physics alone."""
 
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from cli_driver import lerobot_eval_refusal
 from lerobot.envs.factory import make_env
 
 from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
@@ -94,11 +91,5 @@ def test_a_zoom_below_one_or_not_a_number_is_refused_naming_the_field(value):
 
 
 def test_lerobot_eval_ends_a_bad_zoom_with_one_line():
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", "--env.type=aloha_fast", "--env.camera_zoom=0.5",
-                           "--policy.type=diffusion"], env=env, capture_output=True, text=True, timeout=300,
-                          check=False)
-    output = done.stdout + done.stderr
-    assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
-    last = [line for line in output.splitlines() if line.strip()][-1]
-    assert last.startswith("error: env.camera_zoom: must be a finite number of at least 1, got 0.5;"), output[-3000:]
+    last = lerobot_eval_refusal("--env.type=aloha_fast", "--env.camera_zoom=0.5", "--policy.type=diffusion")
+    assert last.startswith("error: env.camera_zoom: must be a finite number of at least 1, got 0.5;"), last

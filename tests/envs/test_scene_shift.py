@@ -1,13 +1,11 @@
 """Scene shifts (``--env.light_shift`` / ``--env.table_shift``): off, the env is today's bit for bit; on, the image
 changes the way the level says while the physics and the simulator masks stay the same."""
 
-import os
-import subprocess
-import sys
 from itertools import pairwise
 
 import numpy as np
 import pytest
+from cli_driver import lerobot_eval_refusal
 from dm_control import mujoco
 from gym_aloha.constants import ASSETS_DIR
 from lerobot.envs.factory import make_env
@@ -181,14 +179,8 @@ def test_a_level_that_does_not_exist_is_refused_naming_the_field_and_the_levels(
 
 
 def test_lerobot_eval_ends_a_bad_level_with_one_line():
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", "--env.type=aloha_fast_sdn", "--env.table_shift=9",
-                           "--policy.type=diffusion"], env=env, capture_output=True, text=True, timeout=300,
-                          check=False)
-    output = done.stdout + done.stderr
-    assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
-    last = [line for line in output.splitlines() if line.strip()][-1]
-    assert last.startswith("error: env.table_shift: must be one of 0, 1, 2, 3, 4, got 9;"), output[-3000:]
+    last = lerobot_eval_refusal("--env.type=aloha_fast_sdn", "--env.table_shift=9", "--policy.type=diffusion")
+    assert last.startswith("error: env.table_shift: must be one of 0, 1, 2, 3, 4, got 9;"), last
 
 
 def test_the_strip_shows_every_level_of_each_shift_in_its_own_row():
