@@ -89,14 +89,21 @@ Evaluate = Callable[[Shard, Callable[[int], None]], ShardResult]
 """Runs one shard, telling the callable the episodes it finished so far."""
 
 
-def _run(evaluate: Evaluate, shard: Shard, counter: Any) -> ShardResult:
-    """The Ray task of one shard, in a worker process of its own: a native crash writes its Python stack to the
-    shard's log (the file stays open until the process ends). Ray stops a running task (a refused arm's other
-    shards) with a KeyboardInterrupt, which needs Python's SIGINT handler; a comparison started in the background
-    (``nohup ... &``) passes its workers SIGINT ignored, and the stopped shard then runs on to its end (or fails
-    with a TypeError) instead, so the worker puts the handler back."""
+def use_python_sigint() -> None:
+    """Give this (worker) process Python's SIGINT handler. Ray stops a running task (a refused arm's other
+    shards) with a KeyboardInterrupt, which needs that handler; a comparison started in the background
+    (``nohup ... &``) passes Ray and its workers SIGINT ignored, and a stopped shard then runs on to its end, or
+    fails with a TypeError where the stop comes while Ray defers SIGINT around the task's start. As the worker
+    setup hook of the sessions :func:`ray_session` starts, it runs before any task; :func:`_run` calls it too,
+    for a connection the process already had."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _run(evaluate: Evaluate, shard: Shard, counter: Any) -> ShardResult:
+    """The Ray task of one shard, in a worker process of its own: a native crash writes its Python stack to the
+    shard's log (the file stays open until the process ends)."""
+    use_python_sigint()
     shard.log.parent.mkdir(parents=True, exist_ok=True)
     faulthandler.enable(file=open(shard.log, "a"))  # noqa: SIM115
     return evaluate(shard, lambda done: counter.report.remote(shard.name, done))
@@ -111,7 +118,8 @@ def ray_session(config: CompareConfig) -> Iterator[None]:
     if ray.is_initialized():
         yield
         return
-    options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
+    options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING,
+                               "runtime_env": {"worker_process_setup_hook": use_python_sigint}}
     try:
         if config.ray_address is not None:
             ray.init(address=config.ray_address, **options)

@@ -92,42 +92,63 @@ def test_two_local_workers_merge_into_one_shard_per_arm_and_a_rerun_keeps_or_ref
                            "seeds 1000-1000, which this run's shards (seeds 1000-1001 by --shard_size) do not tile")
 
 
-def test_a_refused_arms_running_shard_is_stopped_also_when_started_in_the_background(tmp_path):
-    """Under `nohup ... &` this process, Ray and its workers get SIGINT ignored, and Ray's cancel of a running
-    task (its KeyboardInterrupt) then did nothing: the refused arm's other shard ran to its end and counted as
-    finished. Here that shard has started (it says so in a file) before its sibling reports the invalid setting."""
-    from lerobot_sdn.compare.engine import run_shards
+BACKGROUND_COMPARISON = """
+import json, signal, sys, time
+from pathlib import Path
 
-    config = CompareConfig(arms="base,sdn", output_dir=tmp_path, n_episodes=2, shard_size=1, workers=2)
-    shards = [shard for shard in plan_shards(config, ["--policy.path=ckpt"]) if shard.arm == "sdn"]
-    started, ended = str(tmp_path / "started"), str(tmp_path / "ended")
+import ray
 
-    def refuse_once_the_other_runs(shard, progress):
-        import time
-        from pathlib import Path
+from lerobot_sdn.compare.config import CompareConfig
+from lerobot_sdn.compare.engine import ray_session, run_shards
+from lerobot_sdn.compare.evaluate import ShardResult
+from lerobot_sdn.compare.shards import plan_shards
 
-        from lerobot_sdn.compare.evaluate import ShardResult
+out = Path(sys.argv[1])
+started, ended = out / "started", out / "ended"
 
-        if shard.first_seed == 1000:
-            while not Path(started).exists():
-                time.sleep(0.2)
-            return ShardResult(config_error="sdn.masking.detector: cannot load it; name a local folder")
-        Path(started).touch()
-        time.sleep(20)
-        Path(ended).touch()
-        return ShardResult(info={"seed": shard.first_seed}, meta={})
+def refuse_once_the_other_runs(shard, progress):
+    if shard.first_seed == 1000:
+        while not started.exists():
+            time.sleep(0.2)
+        return ShardResult(config_error="sdn.masking.detector: cannot load it; name a local folder")
+    started.touch()
+    time.sleep(20)
+    ended.touch()
+    return ShardResult(info={"seed": shard.first_seed}, meta={})
 
-    finished = []
-    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        failures = run_shards(shards, config, on_finished=lambda shard, result: finished.append(shard.name),
-                              on_progress=lambda done: None, evaluate=refuse_once_the_other_runs)
-    finally:
-        signal.signal(signal.SIGINT, sigint)
-    refused = (f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found by sdn seeds "
-               f"1000-1000; log: {shards[0].log})")
-    assert [failure.line() for failure in failures] == [refused]
-    assert finished == [] and not Path(ended).exists()
+config = CompareConfig(arms="base,sdn", output_dir=out, n_episodes=2, shard_size=1, workers=2)
+shards = [shard for shard in plan_shards(config, ["--policy.path=ckpt"]) if shard.arm == "sdn"]
+finished = []
+with ray_session(config):
+    handler = ray.get(ray.remote(lambda: repr(signal.getsignal(signal.SIGINT))).remote())  # not a shard's task
+    failures = run_shards(shards, config, on_finished=lambda shard, result: finished.append(shard.name),
+                          on_progress=lambda done: None, evaluate=refuse_once_the_other_runs)
+print("RESULT " + json.dumps({"driver": repr(signal.getsignal(signal.SIGINT)), "worker": handler,
+                              "failures": [failure.line() for failure in failures], "finished": finished,
+                              "ended": ended.exists(), "log": str(shards[0].log)}))
+"""
+
+
+def test_a_comparison_started_in_the_background_gives_its_workers_pythons_sigint_handler(tmp_path):
+    """Under `nohup ... &` the command, Ray and its workers start with SIGINT ignored, and Ray's stop of a running
+    task (its KeyboardInterrupt) did nothing: a refused arm's other shard ran to its end and counted as finished,
+    or, stopped while Ray deferred SIGINT around the task's start, failed with a TypeError. Here the comparison
+    runs in a process started with SIGINT ignored: every worker of its Ray session has Python's handler from its
+    start, and the refused arm's other shard, running when its sibling reports, is stopped."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", BACKGROUND_COMPARISON, str(tmp_path)], capture_output=True,
+                          text=True, timeout=300, check=False,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    output = done.stdout + done.stderr
+    assert done.returncode == 0, output[-4000:]
+    result = json.loads(output.split("RESULT ")[-1].splitlines()[0])
+    assert result["driver"] == "<Handlers.SIG_IGN: 1>"  # what the background start gave the command
+    assert result["worker"] == "<built-in function default_int_handler>"
+    assert result["failures"] == [f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found "
+                                  f"by sdn seeds 1000-1000; log: {result['log']})"]
+    assert result["finished"] == [] and not result["ended"]
 
 
 def test_a_shard_that_raises_or_dies_is_retried_once_then_named_in_one_line(local_ray, tmp_path):
