@@ -146,8 +146,9 @@ def test_a_comparison_started_in_the_background_gives_its_workers_pythons_sigint
     result = json.loads(output.split("RESULT ")[-1].splitlines()[0])
     assert result["driver"] == "<Handlers.SIG_IGN: 1>"  # what the background start gave the command
     assert result["worker"] == "<built-in function default_int_handler>"
-    assert result["failures"] == [f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found "
-                                  f"by sdn seeds 1000-1000; log: {result['log']})"]
+    refused = (f"--arms sdn: sdn.masking.detector: cannot load it; name a local folder (found by sdn seeds "
+               f"1000-1000; log: {result['log']})")
+    assert result["failures"] == [refused]
     assert result["finished"] == [] and not result["ended"]
 
 
