@@ -67,6 +67,11 @@ case $step in
     # shellcheck disable=SC2046  # the attempt's flags are words
     [ -f "$vlm/config.json" ] || $PY scripts/closed_loop/make_smolvla_vlm.py --out "$vlm" \
       --instruction "transfer the red cube" --instruction "transfer the blue cube" $(attempt_vlm "$attempt")
+    carried=docs/closed_loop_results/smolvla_instruction_$attempt/carried  # a session's end: run.py carry, commit
+    if [ ! -d "$train/checkpoints/last" ] && [ -f "$carried/carried.json" ]; then
+      stage "restoring $train from $carried"
+      $PY $RUN restore --carried "$carried"
+    fi
     if [ ! -d "$train/checkpoints/last" ]; then
       stage "training $train from scratch"
       rm -rf "$train"

@@ -12,6 +12,8 @@ arms, report them paired per seed (docs/closed_loop.md, docs/closed_loop_protoco
     run.py merge --parts DIR DIR ... --out DIR   # one arm evaluated in parts on consecutive seeds, as one run
     run.py table --out DIR [--reference base] [--plot PNG]   # paired tables (and plot) of <DIR>/<arm>/eval_info.json
     run.py resume --out DIR        # a train run, on from its last checkpoint (log DIR.leg<N>.log)
+    run.py carry --out DIR --to CARRIED   # its last checkpoint and logs into CARRIED (commit it: outputs/ may go)
+    run.py restore --carried CARRIED      # on a new machine: the carried run back where it ran, for resume
     run.py video --dataset PNG_DIR --out MP4_DIR   # a recorded dataset with the camera as h264 yuv444p mp4
     run.py curve --log DIR.log [DIR.leg2.log ... --resumed-from STEP ...] --log-freq 100 --csv CSV [--plot PNG]
                                    # lerobot-train's loss curve, joined over resumed legs
@@ -52,6 +54,7 @@ from lerobot_sdn.experiments.closed_loop import (
     with_dropped_stats,
 )
 from lerobot_sdn.envs.configs import GYM_TASKS
+from lerobot_sdn.experiments.carried_training import CARRIED_FILE, carry_run, restore_run
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.aim_modes import (
@@ -291,6 +294,11 @@ def main(argv: list[str] | None = None) -> None:
                        help="start from this .../pretrained_model instead of random weights")
     resume = sub.add_parser("resume")
     resume.add_argument("--out", type=Path, required=True, help="a run.py train --out folder")
+    carry = sub.add_parser("carry")
+    carry.add_argument("--out", type=Path, required=True, help="a run.py train --out folder")
+    carry.add_argument("--to", type=Path, required=True, help="the folder to commit (replaced)")
+    restore = sub.add_parser("restore")
+    restore.add_argument("--carried", type=Path, required=True, help="a run.py carry --to folder")
     video = sub.add_parser("video")
     video.add_argument("--dataset", type=Path, required=True, help="a dataset recorded with PNG frames")
     video.add_argument("--out", type=Path, required=True, help="the video dataset to write (must not exist)")
@@ -361,6 +369,21 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"--out: {missing}") from None
         leg = next_leg(args.out)
         print(f"{leg[1:]} trained in {run_logged(argv, args.out, leg):.0f} s -> {args.out}")
+    elif args.command == "carry":
+        try:
+            carried = carry_run(args.out, args.to)
+        except FileNotFoundError as missing:
+            raise SystemExit(f"--out: {missing}") from None
+        print(f"{args.out} at step {carried['step']} -> {args.to} (commit it)")
+    elif args.command == "restore":
+        if not (args.carried / CARRIED_FILE).exists():
+            raise SystemExit(f"--carried {args.carried}: no {CARRIED_FILE}; give a folder run.py carry wrote")
+        try:
+            train_dir = restore_run(args.carried)
+        except ValueError as refused:
+            raise SystemExit(f"--carried: {refused}") from None
+        print(f"{args.carried} -> {train_dir} at {(train_dir / 'checkpoints' / 'last').readlink()} "
+              f"(go on with run.py resume --out {train_dir})")
     elif args.command == "video":
         to_video(args.dataset, args.out)
         print(f"{args.dataset} -> {args.out} (camera as {VIDEO_ENCODING['vcodec']} {VIDEO_ENCODING['pix_fmt']} mp4)")

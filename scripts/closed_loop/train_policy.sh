@@ -13,6 +13,10 @@
 # writes outputs/closed_loop/datasets/DATASET_240x320[_mp4], outputs/closed_loop/train/POLICY (loss curve:
 # run.py curve) and the evaluated export docs/closed_loop_results/POLICY/checkpoint (commit it). The recording
 # flags name the task and the demos' mix, e.g. `--task AlohaTransferCube-v0 --decoy-share 0.4` (dp_decoy40).
+#
+# A session ends before the training does, and outputs/ may be gone on the next machine: before a session ends,
+# `run.py carry --out outputs/closed_loop/train/POLICY --to docs/closed_loop_results/POLICY/carried` and commit
+# that folder; this script restores it (after re-recording the dataset from the same seeds) and goes on.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl OMP_NUM_THREADS=1 LP_NUM_THREADS=1 HF_HUB_OFFLINE=1
@@ -24,6 +28,7 @@ MP4=${PNG}_mp4
 TRAIN=outputs/closed_loop/train/$policy
 FINAL=$TRAIN/checkpoints/020000/pretrained_model
 CK=docs/closed_loop_results/$policy/checkpoint
+CARRIED=docs/closed_loop_results/$policy/carried
 stage() { echo "$(date -u +%FT%TZ) $*"; }
 
 if [ ! -f "$PNG/expert_recording.json" ]; then
@@ -35,6 +40,10 @@ if ! grep -q observation.images.top "$MP4/meta/stats.json" 2>/dev/null; then
   stage "converting to $MP4"
   rm -rf "$MP4"
   $PY $RUN video --dataset "$PNG" --out "$MP4"
+fi
+if [ ! -d "$TRAIN/checkpoints/last" ] && [ -f "$CARRIED/carried.json" ] && [ ! -f "$CK/export.json" ]; then
+  stage "restoring $TRAIN from $CARRIED"
+  $PY $RUN restore --carried "$CARRIED"
 fi
 if [ ! -d "$TRAIN/checkpoints/last" ]; then
   stage "training $TRAIN from scratch"

@@ -4,12 +4,14 @@ scratch) -> lerobot-eval on aloha_fast, base and SDN. Same commands as docs/clos
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from record_expert_dataset import STATE_KEY, record_expert_dataset  # scripts/ (tests/conftest.py)
 from safetensors.torch import load_file
@@ -20,6 +22,7 @@ from lerobot_sdn.experiments.closed_loop import (
     SmolVLAArch,
     TrainSpec,
     eval_command,
+    resume_command,
     train_command,
 )
 
@@ -51,10 +54,27 @@ def test_demos_train_and_evaluate_with_and_without_sdn(tmp_path):
     arch = SmolVLAArch(vlm, num_vlm_layers=2, chunk_size=10, n_action_steps=5, num_steps=2)
     assert arch.image_size == 32  # the definition's, which SmolVLA pads the camera to
     train = TrainSpec(tmp_path / "demos", tmp_path / "train", arch, steps=2, batch_size=2, warmup_steps=1,
-                      save_freq=2)
+                      save_freq=1)
     run(train_command(train))
     checkpoint = tmp_path / "train" / "checkpoints" / "000002" / "pretrained_model"
     assert json.loads((checkpoint / "config.json").read_text())["type"] == "smolvla"
+
+    # A run killed after step 1 and carried to a new machine (outputs/ gone), restored there and resumed, ends with
+    # the weights the same run resumed on its own machine ends with: the carry drops nothing resume reads.
+    last = tmp_path / "train" / "checkpoints" / "last"
+    shutil.rmtree(checkpoint.parent)
+    last.unlink()
+    last.symlink_to("000001")
+    run([sys.executable, str(SCRIPTS / "closed_loop" / "run.py"), "carry", "--out", str(tmp_path / "train"),
+         "--to", str(tmp_path / "carried")])
+    run(resume_command(tmp_path / "train"))
+    resumed_in_place = load_file(checkpoint / "model.safetensors")
+    shutil.rmtree(tmp_path / "train")
+    run([sys.executable, str(SCRIPTS / "closed_loop" / "run.py"), "restore", "--carried", str(tmp_path / "carried")])
+    run(resume_command(tmp_path / "train"))
+    resumed_after_carry = load_file(checkpoint / "model.safetensors")
+    assert resumed_in_place.keys() == resumed_after_carry.keys()
+    assert all(torch.equal(resumed_in_place[key], resumed_after_carry[key]) for key in resumed_in_place)
 
     # Continued training starts from the checkpoint's weights: one step at a negligible learning rate leaves
     # them where they were (a fresh random init would differ by the init's scale).
