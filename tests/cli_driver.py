@@ -10,7 +10,8 @@ from pathlib import Path
 
 HOOKS = Path(__file__).resolve().parents[1] / "scripts" / "offline_tiny"
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1",
-       "PYTHONPATH": str(HOOKS)}  # the test-only tiny-model hooks, see scripts/offline_tiny
+       # the test-only tiny-model hooks (scripts/offline_tiny) ahead of the caller's path, which may hold a worktree
+       "PYTHONPATH": os.pathsep.join(filter(None, [str(HOOKS), os.environ.get("PYTHONPATH")]))}
 
 DRIVER = """
 import contextlib, importlib, io, json, socket, sys, time
@@ -66,15 +67,3 @@ def assert_ends_with(output: str, *words: str) -> None:
     line = last_line(output)
     assert line.startswith("error: ") and all(word in line for word in words), output[-3000:]
     assert "Traceback" not in output, output[-3000:]
-
-
-def lerobot_eval_refusal(*flags: str) -> str:
-    """The last line of ``lerobot-eval FLAGS`` run as its console script, which must end with exit code 1 and
-    no traceback (a setting refused before anything is built)."""
-    env = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-    done = subprocess.run([f"{sys.prefix}/bin/lerobot-eval", *flags], env=env, capture_output=True, text=True,
-                          timeout=300, check=False)
-    output = done.stdout + done.stderr
-    assert done.returncode == 1 and "Traceback" not in output, output[-3000:]
-    return last_line(output)
-

@@ -15,7 +15,7 @@ import gymnasium as gym
 from lerobot.envs.configs import AlohaEnv, EnvConfig
 
 from lerobot_sdn.envs.scene_shift import SceneShift
-from lerobot_sdn.plumbing.errors import SDNConfigError
+from lerobot_sdn.plumbing.errors import SDNConfigError, setting_rule
 
 GYM_NAMESPACE = "lerobot_sdn_aloha_fast"
 """Gym namespace of the fast env ids: ``lerobot_sdn_aloha_fast/AlohaTransferCube-v0``,
@@ -53,20 +53,30 @@ ENTRY_POINTS = {
 
 def check_instruction(task: str, task_description: str | None) -> None:
     """Refuse an instruction for ``transfer_cube_instruction`` that cannot name the episode's cube."""
-    if task == "transfer_cube_instruction" and task_description is not None:
-        if CUBE_PLACEHOLDER not in task_description:
-            raise ValueError(
-                f"env.task_description: the instruction task names each episode's cube in it, so it needs "
-                f"{CUBE_PLACEHOLDER!r}, got {task_description!r}; add it or leave the setting out"
-            )
+    needs_cube = task == "transfer_cube_instruction" and task_description is not None
+    if needs_cube and CUBE_PLACEHOLDER not in task_description:
+        raise SDNConfigError("env.task_description", f"the instruction task names each episode's cube in it, so it "
+                             f"needs {CUBE_PLACEHOLDER!r}, got {task_description!r}", "add it or leave the setting out")
+
+
+CAMERA_ZOOM_RULE = setting_rule(
+    "env.camera_zoom", "a finite number of at least 1",
+    "leave it out (or 1) for gym-aloha's camera, or give the factor to crop by, e.g. 1.875 for the centre "
+    "128x160 of a 240x320 view")
+
+TASK_RULE = setting_rule("env.task", f"one of {', '.join(GYM_TASKS)}", "pick one of them (docs/closed_loop.md, "
+                         "section 1), or --env.type=aloha for gym-aloha's own env")
+
+SIZE_RULES = {name: setting_rule(f"env.{name}", "a positive number of pixels",
+                                 "leave it out for the default or give the image size in pixels")
+              for name in ("observation_height", "observation_width", "visualization_height", "visualization_width")}
+"""The image sizes' rules (they are lerobot's fields, which ``aloha_fast`` honours)."""
 
 
 def check_camera_zoom(zoom: object) -> float:
     """``zoom`` as a float; the one-line error unless it is a finite number of at least 1."""
     if isinstance(zoom, bool) or not isinstance(zoom, int | float) or not 1 <= zoom < float("inf"):
-        raise SDNConfigError("env.camera_zoom", f"must be a finite number of at least 1, got {zoom!r}",
-                             "leave it out (or 1) for gym-aloha's camera, or give the factor to crop by, e.g. "
-                             "1.875 for the centre 128x160 of a 240x320 view")
+        raise CAMERA_ZOOM_RULE.refuse(zoom)
     return float(zoom)
 
 
@@ -126,11 +136,10 @@ class AlohaFastEnv(AlohaEnv):
 
     def __post_init__(self) -> None:
         if self.task not in GYM_TASKS:
-            raise ValueError(f"env.task: aloha_fast knows {sorted(GYM_TASKS)}, got {self.task!r}")
-        sizes = ("observation_height", "observation_width", "visualization_height", "visualization_width")
-        for name in sizes:
+            raise TASK_RULE.refuse(self.task)
+        for name, rule in SIZE_RULES.items():
             if getattr(self, name) <= 0:
-                raise ValueError(f"env.{name} must be positive, got {getattr(self, name)}")
+                raise rule.refuse(getattr(self, name))
         check_instruction(GYM_TASKS[self.task], self.task_description)
         SceneShift(self.light_shift, self.table_shift)  # refuses a level that does not exist
         check_camera_zoom(self.camera_zoom)

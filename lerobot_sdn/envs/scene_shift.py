@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_sdn.plumbing.errors import SDNConfigError
+from lerobot_sdn.plumbing.errors import SettingRule, setting_rule
 
 
 @dataclass(frozen=True)
@@ -108,12 +108,20 @@ def recolour_table(model: Any, rgb: tuple[float, float, float]) -> None:
     model.geom_rgba[model.name2id(TABLE_GEOM, "geom"), :3] = rgb
 
 
-def check_level(field: str, level: Any, levels: dict[int, Any]) -> None:
-    """Raise the one-line error for a ``--env.<field>`` value that is not 0 or one of ``levels``."""
-    allowed = (0, *levels)
-    if isinstance(level, bool) or level not in allowed:
-        raise SDNConfigError(f"env.{field}", f"must be one of {', '.join(map(str, allowed))}, got {level!r}",
-                             f"leave it out (or 0) for the training scene, or pick a level from {LEVELS_DOC}")
+def level_rule(field: str, levels: dict[int, Any]) -> SettingRule:
+    """The rule of ``--env.<field>``: 0 or one of ``levels``."""
+    return setting_rule(f"env.{field}", f"one of {', '.join(map(str, (0, *levels)))}",
+                        f"leave it out (or 0) for the training scene, or pick a level from {LEVELS_DOC}")
+
+
+LIGHT_SHIFT_RULE = level_rule("light_shift", LIGHTING_LEVELS)
+TABLE_SHIFT_RULE = level_rule("table_shift", TABLE_LEVELS)
+
+
+def check_level(rule: SettingRule, level: Any, levels: dict[int, Any]) -> None:
+    """Raise ``rule``'s one-line error for a level that is not 0 or one of ``levels``."""
+    if isinstance(level, bool) or level not in (0, *levels):
+        raise rule.refuse(level)
 
 
 @dataclass(frozen=True)
@@ -127,8 +135,8 @@ class SceneShift:
     """Table colour level: 0 (none) or a key of :data:`TABLE_LEVELS`."""
 
     def __post_init__(self) -> None:
-        check_level("light_shift", self.light, LIGHTING_LEVELS)
-        check_level("table_shift", self.table, TABLE_LEVELS)
+        check_level(LIGHT_SHIFT_RULE, self.light, LIGHTING_LEVELS)
+        check_level(TABLE_SHIFT_RULE, self.table, TABLE_LEVELS)
 
     def apply(self, model: Any) -> None:
         """Shift ``model`` (a dm_control ``Physics.model`` as loaded) in place; level 0 writes nothing."""

@@ -11,6 +11,10 @@ CLI entry function: when the process is ending because of an exception whose cha
 :class:`SDNConfigError`, it prints that error's one line last and exits with status 1, without a traceback.
 lerobot's own entry functions get the wrapper from :mod:`lerobot_sdn.plumbing.integration` when the plugin is
 imported; the plugin's own commands are decorated with it.
+
+A setting outside ``sdn`` that the plugin owns (``--env.light_shift``) is described once by a :class:`SettingRule`:
+its own check refuses a bad value with the rule's line, and a value draccus cannot even decode into the field's
+type (``--env.light_shift=abc``), refused before that check runs, gets the same allowed values and fix.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import functools
 import re
 import sys
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from draccus.utils import DecodingError
@@ -61,6 +66,38 @@ class SDNConfigError(ValueError):
         return SDNConfigError(self.field, spell(self.problem), spell(self.fix), self.source)
 
 
+@dataclass(frozen=True)
+class SettingRule:
+    """What one setting outside ``sdn`` allows, and what to do instead of a value it does not."""
+
+    field: str
+    """The setting as after ``--`` (``env.light_shift``)."""
+
+    allowed: str
+    """The allowed values, to follow "must be" (``one of 0, 1, 2, 3, 4``)."""
+
+    fix: str
+    """What to do instead."""
+
+    def refuse(self, got: object) -> SDNConfigError:
+        """The error for the value ``got``."""
+        return SDNConfigError(self.field, f"must be {self.allowed}, got {got!r}", self.fix)
+
+    def refuse_undecodable(self, message: str) -> SDNConfigError:
+        """The error for a value draccus could not decode, which its ``message`` quotes."""
+        return SDNConfigError(self.field, f"must be {self.allowed} ({message})", self.fix)
+
+
+_RULES: dict[str, SettingRule] = {}
+
+
+def setting_rule(field: str, allowed: str, fix: str) -> SettingRule:
+    """The rule for ``field``, registered so that a value of the wrong type gets its line too."""
+    rule = SettingRule(field, allowed, fix)
+    _RULES[field] = rule
+    return rule
+
+
 POLICY_FLAG_PREFIX = "--policy.sdn."
 """How lerobot's commands spell SDN flags; every error's fix names them so."""
 
@@ -96,12 +133,16 @@ def _chain(error: BaseException | None) -> Iterator[BaseException]:
 
 def find_config_error(error: BaseException | None) -> SDNConfigError | None:
     """The SDN setting error in ``error``'s chain of causes and contexts: an :class:`SDNConfigError`, or
-    draccus's error about a value it could not decode under an ``sdn`` field (a wrong type), if any."""
+    draccus's error about a value it could not decode (a wrong type) under an ``sdn`` field or in a setting with a
+    :class:`SettingRule`, if any."""
     links = list(_chain(error))
     found = next((link for link in links if isinstance(link, SDNConfigError)), None)
     if found is not None:
         return found
     for link in links:
+        rule = _RULES.get(".".join(map(str, link.key_path))) if isinstance(link, DecodingError) else None
+        if rule is not None:
+            return rule.refuse_undecodable(link.message)
         if isinstance(link, DecodingError) and "sdn" in link.key_path:
             path = list(link.key_path)
             return SDNConfigError(".".join(path[path.index("sdn"):]), link.message, SETTINGS_HELP)

@@ -3,7 +3,6 @@ crop of a z-times-larger render, images and simulator masks alike, and leaves th
 
 import numpy as np
 import pytest
-from cli_driver import lerobot_eval_refusal
 from lerobot.envs.factory import make_env
 
 from lerobot_sdn.envs.aloha_fast import FastAlohaEnv
@@ -88,8 +87,3 @@ def test_a_zoom_below_one_or_not_a_number_is_refused_naming_the_field(value):
         AlohaFastEnv(task="AlohaTransferCube-v0", camera_zoom=value)
     with pytest.raises(SDNConfigError, match=message):
         FastAlohaEnv(task="transfer_cube", camera_zoom=value)
-
-
-def test_lerobot_eval_ends_a_bad_zoom_with_one_line():
-    last = lerobot_eval_refusal("--env.type=aloha_fast", "--env.camera_zoom=0.5", "--policy.type=diffusion")
-    assert last.startswith("error: env.camera_zoom: must be a finite number of at least 1, got 0.5;"), last

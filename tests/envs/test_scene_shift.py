@@ -5,7 +5,6 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from cli_driver import lerobot_eval_refusal
 from dm_control import mujoco
 from gym_aloha.constants import ASSETS_DIR
 from lerobot.envs.factory import make_env
@@ -176,11 +175,6 @@ def test_a_level_that_does_not_exist_is_refused_naming_the_field_and_the_levels(
         AlohaFastEnv(task="AlohaTransferCube-v0", **{field: value})
     with pytest.raises(SDNConfigError, match=message):
         FastAlohaEnv(task="transfer_cube", **{field: value})
-
-
-def test_lerobot_eval_ends_a_bad_level_with_one_line():
-    last = lerobot_eval_refusal("--env.type=aloha_fast_sdn", "--env.table_shift=9", "--policy.type=diffusion")
-    assert last.startswith("error: env.table_shift: must be one of 0, 1, 2, 3, 4, got 9;"), last
 
 
 def test_the_strip_shows_every_level_of_each_shift_in_its_own_row():

@@ -25,6 +25,7 @@ from lerobot.envs.configs import AlohaEnv, EnvConfig
 from lerobot_sdn.envs.configs import AlohaFastEnv
 from lerobot_sdn.envs.vector import make_env, vector_env
 from lerobot_sdn.masking.keys import OBJECT_ROLES, ROBOT_LABEL, ROLES_FIELD, SEGMENTATION_FIELD
+from lerobot_sdn.plumbing.errors import SDNConfigError
 
 ALOHA_TASK_OBJECTS: dict[str, tuple[str, ...]] = {
     "insertion": ("peg", "socket"),
@@ -181,10 +182,10 @@ class SegmentedAlohaEnvs:
 
     def __post_init__(self) -> None:
         if self.obs_type != "pixels_agent_pos":
-            raise ValueError(
-                f"env.obs_type: {self.type} needs 'pixels_agent_pos' (camera images under 'pixels'), "
-                f"got {self.obs_type!r}"
-            )
+            raise SDNConfigError("env.obs_type", f"{self.type} needs 'pixels_agent_pos' (camera images under "
+                                 f"'pixels'), got {self.obs_type!r}",
+                                 "leave it out (that is its default), or drop the simulator masks with "
+                                 "--env.type=aloha or aloha_fast")
         super().__post_init__()
 
     def create_envs(
