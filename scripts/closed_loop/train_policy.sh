@@ -8,7 +8,9 @@
 #   scripts/closed_loop/train_policy.sh DATASET POLICY [record_expert_dataset.py flags ...]
 #
 # AMP=false trains without bfloat16 autocast, on a CPU without native bfloat16 (no amx_bf16 or avx512_bf16 in
-# /proc/cpuinfo), where autocast is about 2x slower than float32; a resumed run keeps the setting it started with.
+# /proc/cpuinfo), where autocast is about 2x slower than float32; a resumed run keeps the setting it started with,
+# and a carried one (below) is restored only under the AMP it was trained with. FROM_SCRATCH=true trains from
+# scratch even where a carried run exists.
 #
 # writes outputs/closed_loop/datasets/DATASET_240x320[_mp4], outputs/closed_loop/train/POLICY (loss curve:
 # run.py curve) and the evaluated export docs/closed_loop_results/POLICY/checkpoint (commit it). The recording
@@ -42,8 +44,20 @@ if ! grep -q observation.images.top "$MP4/meta/stats.json" 2>/dev/null; then
   $PY $RUN video --dataset "$PNG" --out "$MP4"
 fi
 if [ ! -d "$TRAIN/checkpoints/last" ] && [ -f "$CARRIED/carried.json" ] && [ ! -f "$CK/export.json" ]; then
-  stage "restoring $TRAIN from $CARRIED"
-  $PY $RUN restore --carried "$CARRIED"
+  # A carried run goes on with the precision it started with: going on from it under another AMP would mix two
+  # recipes in one run, and starting afresh would throw its steps away, so either is asked for, never assumed.
+  carried_amp=$($PY -c 'import json, sys; print(str(json.load(open(sys.argv[1]))["policy"]["use_amp"]).lower())' \
+    "$CARRIED/checkpoint/pretrained_model/train_config.json")
+  if [ "${FROM_SCRATCH:-false}" = true ]; then
+    stage "not restoring $CARRIED (FROM_SCRATCH=true): training from scratch"
+  elif [ "$carried_amp" != "${AMP:-true}" ]; then
+    echo "error: AMP: $CARRIED was trained with AMP=$carried_amp, got AMP=${AMP:-true} (unset means true); set" \
+      "AMP=$carried_amp to go on from it, or FROM_SCRATCH=true to train from scratch with AMP=${AMP:-true}" >&2
+    exit 2
+  else
+    stage "restoring $TRAIN from $CARRIED"
+    $PY $RUN restore --carried "$CARRIED"
+  fi
 fi
 if [ ! -d "$TRAIN/checkpoints/last" ]; then
   stage "training $TRAIN from scratch"
