@@ -19,6 +19,9 @@
 # A session ends before the training does, and outputs/ may be gone on the next machine: before a session ends,
 # `run.py carry --out outputs/closed_loop/train/POLICY --to docs/closed_loop_results/POLICY/carried` and commit
 # that folder; this script restores it (after re-recording the dataset from the same seeds) and goes on.
+# CARRIED=FOLDER restores from another folder: a carry of this size (~180 MB) must not replace a committed one
+# in the same submission (its removal and its replacement together pass a submission's 256 MiB of diffs), so a
+# later carry goes to a new folder, the old one removed in a submission of its own.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 export MUJOCO_GL=egl OMP_NUM_THREADS=1 LP_NUM_THREADS=1 HF_HUB_OFFLINE=1
@@ -30,7 +33,7 @@ MP4=${PNG}_mp4
 TRAIN=outputs/closed_loop/train/$policy
 FINAL=$TRAIN/checkpoints/020000/pretrained_model
 CK=docs/closed_loop_results/$policy/checkpoint
-CARRIED=docs/closed_loop_results/$policy/carried
+CARRIED=${CARRIED:-docs/closed_loop_results/$policy/carried}
 stage() { echo "$(date -u +%FT%TZ) $*"; }
 
 if [ ! -f "$PNG/expert_recording.json" ]; then
