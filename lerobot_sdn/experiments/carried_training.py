@@ -5,24 +5,31 @@ A training run here takes longer than a session, and a session's ``outputs/`` ma
 reads) and its logs into a folder that is committed; ``restore_run`` puts them back where the run's own config
 says the run lives, so that ``run.py resume`` goes on from that step. The dataset is not carried: it is
 re-recorded from the committed recording's seeds, and the restore refuses a dataset whose statistics differ
-from the carried run's. Files over ``MAX_FILE_BYTES`` (the optimizer's moments: twice the weights) travel in
+from the carried run's by more than ``STATS_RTOL`` (a recording redone from the same seeds on another CPU gives a
+``stats.json`` that differs in its last digits, and another recording differs by far more). Files over ``MAX_FILE_BYTES`` (the optimizer's moments: twice the weights) travel in
 numbered parts, under the 100 MB a file that Git hosts such as GitHub accept.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
 
 from lerobot_sdn.evaluation import parts
 
 CARRIED_FILE = "carried.json"
 """What a carried folder holds, besides ``checkpoint/`` and ``logs/``: the step, the run's folder, the dataset
-statistics' hash."""
+statistics (``STATS_KEY``)."""
+
+STATS_KEY = "dataset_stats"
+
+STATS_RTOL = 1e-4
+"""Largest relative difference between a re-recorded dataset's statistics and the carried run's that the restore
+takes for the same recording."""
 
 TRAIN_CONFIG = "train_config.json"
 
@@ -67,9 +74,29 @@ def _run_logs(train_dir: Path) -> list[Path]:
     return beside + sorted(train_dir.glob("run_meta*.json"))
 
 
-def dataset_stats_sha256(dataset_root: Path) -> str:
-    """Hash of a dataset's ``meta/stats.json``: equal for a recording redone from the same seeds."""
-    return hashlib.sha256((Path(dataset_root) / "meta" / "stats.json").read_bytes()).hexdigest()
+def dataset_stats(dataset_root: Path) -> dict:
+    """A dataset's ``meta/stats.json``."""
+    return json.loads((Path(dataset_root) / "meta" / "stats.json").read_text())
+
+
+def largest_stats_difference(stats: dict, reference: dict) -> tuple[str, float]:
+    """The statistic of ``stats`` farthest from ``reference``'s and that distance: the largest absolute difference
+    over its entries relative to the reference's largest magnitude (``inf`` where a statistic is missing from
+    either or has another shape)."""
+    worst = ("", 0.0)
+    for name in sorted({*stats, *reference}):
+        for stat in sorted({*stats.get(name, {}), *reference.get(name, {})}):
+            try:
+                value, expected = np.asarray(stats[name][stat], float), np.asarray(reference[name][stat], float)
+            except KeyError:
+                return f"{name}.{stat}", float("inf")
+            if value.shape != expected.shape:
+                return f"{name}.{stat}", float("inf")
+            scale = max(float(np.max(np.abs(expected), initial=0.0)), np.finfo(np.float32).tiny)
+            difference = float(np.max(np.abs(value - expected), initial=0.0)) / scale
+            if difference > worst[1]:
+                worst = (f"{name}.{stat}", difference)
+    return worst
 
 
 def carry_run(train_dir: Path, carried: Path, max_file_bytes: int = MAX_FILE_BYTES) -> dict:
@@ -88,7 +115,7 @@ def carry_run(train_dir: Path, carried: Path, max_file_bytes: int = MAX_FILE_BYT
         logs.append(log.name)
     summary = {"step": checkpoint.name, "run": config["output_dir"], "logs": logs, "carried_utc": parts.utc_now(),
                "dataset_root": config["dataset"]["root"],
-               "dataset_stats_sha256": dataset_stats_sha256(config["dataset"]["root"])}
+               STATS_KEY: dataset_stats(config["dataset"]["root"])}
     _split_large_files(staging / "checkpoint", max_file_bytes)
     (staging / CARRIED_FILE).write_text(json.dumps(summary, indent=2) + "\n")
     shutil.rmtree(carried, ignore_errors=True)
@@ -109,9 +136,14 @@ def restore_run(carried: Path) -> Path:
     stats = Path(summary["dataset_root"]) / "meta" / "stats.json"
     if not stats.exists():
         raise ValueError(f"{stats}: the carried run's dataset is missing; record it again from its seeds first")
-    if dataset_stats_sha256(summary["dataset_root"]) != summary["dataset_stats_sha256"]:
-        raise ValueError(f"{stats}: differs from the carried run's dataset (another recording); the run would go on "
-                         "with other data: record it again from the committed recording's seeds or start afresh")
+    if STATS_KEY not in summary:
+        raise ValueError(f"{carried / CARRIED_FILE}: no {STATS_KEY} (carried by an earlier run.py, which kept only a "
+                         "hash that a recording redone on another CPU does not match); train from scratch instead")
+    name, difference = largest_stats_difference(dataset_stats(summary["dataset_root"]), summary[STATS_KEY])
+    if difference > STATS_RTOL:
+        raise ValueError(f"{stats}: differs from the carried run's dataset ({name} by {difference:.2g} relative, more "
+                         f"than {STATS_RTOL:g}: another recording); the run would go on with other data: record it "
+                         "again from the committed recording's seeds or start afresh")
     step_dir = train_dir / CHECKPOINTS_DIR / summary["step"]
     shutil.rmtree(train_dir, ignore_errors=True)
     shutil.copytree(carried / "checkpoint", step_dir)

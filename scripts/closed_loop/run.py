@@ -54,7 +54,14 @@ from lerobot_sdn.experiments.closed_loop import (
     with_dropped_stats,
 )
 from lerobot_sdn.envs.configs import GYM_TASKS
-from lerobot_sdn.experiments.carried_training import CARRIED_FILE, carry_run, restore_run
+from lerobot_sdn.experiments.carried_training import (
+    CARRIED_FILE,
+    STATS_KEY,
+    carry_run,
+    dataset_stats,
+    largest_stats_difference,
+    restore_run,
+)
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.aim_modes import (
@@ -382,8 +389,11 @@ def main(argv: list[str] | None = None) -> None:
             train_dir = restore_run(args.carried)
         except ValueError as refused:
             raise SystemExit(f"--carried: {refused}") from None
-        print(f"{args.carried} -> {train_dir} at {(train_dir / 'checkpoints' / 'last').readlink()} "
-              f"(go on with run.py resume --out {train_dir})")
+        summary = json.loads((args.carried / CARRIED_FILE).read_text())
+        name, difference = largest_stats_difference(dataset_stats(summary["dataset_root"]), summary[STATS_KEY])
+        print(f"{args.carried} -> {train_dir} at {(train_dir / 'checkpoints' / 'last').readlink()}; the re-recorded "
+              f"dataset's statistics within {difference:.2g} of the carried run's (largest: {name}); go on with "
+              f"run.py resume --out {train_dir}")
     elif args.command == "video":
         to_video(args.dataset, args.out)
         print(f"{args.dataset} -> {args.out} (camera as {VIDEO_ENCODING['vcodec']} {VIDEO_ENCODING['pix_fmt']} mp4)")

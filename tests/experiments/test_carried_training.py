@@ -10,7 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_sdn.experiments.carried_training import CARRIED_FILE, carry_run, restore_run
+from lerobot_sdn.experiments.carried_training import (
+    CARRIED_FILE,
+    carry_run,
+    largest_stats_difference,
+    restore_run,
+)
 
 RUN_PY = Path(__file__).resolve().parents[2] / "scripts" / "closed_loop" / "run.py"
 
@@ -85,12 +90,46 @@ def test_the_restore_refuses_a_folder_with_a_checkpoint_and_a_dataset_that_is_no
         restore_run(in_tmp / "carried")
     shutil.rmtree(train)
     (in_tmp / "outputs" / "dataset" / "meta" / "stats.json").write_text('{"action": {"mean": [0.25]}}')
-    with pytest.raises(ValueError, match="differs from the carried run's dataset"):
+    with pytest.raises(ValueError, match=r"differs from the carried run's dataset \(action.mean by 0.5 relative"):
         restore_run(in_tmp / "carried")
     shutil.rmtree(in_tmp / "outputs" / "dataset")
     with pytest.raises(ValueError, match="dataset is missing; record it again"):
         restore_run(in_tmp / "carried")
     assert not train.exists()  # nothing restored by a refused call
+
+
+def test_the_restore_takes_a_recording_redone_on_another_cpu_whose_statistics_differ_in_their_last_digits(in_tmp):
+    train = fake_run(in_tmp)
+    carry_run(train, in_tmp / "carried")
+    shutil.rmtree(train)
+    # float64 noise of a re-recording: 0.5 -> 0.5 + 1e-12 (the carried run's stats.json text no longer matches)
+    (in_tmp / "outputs" / "dataset" / "meta" / "stats.json").write_text('{"action": {"mean": [0.500000000001]}}')
+    assert restore_run(in_tmp / "carried") == Path("outputs/train/policy")
+
+
+def test_a_carry_without_its_datasets_statistics_is_refused_with_what_to_do(in_tmp):
+    train = fake_run(in_tmp)
+    carry_run(train, in_tmp / "carried")
+    shutil.rmtree(train)
+    summary = json.loads((in_tmp / "carried" / CARRIED_FILE).read_text())
+    del summary["dataset_stats"]
+    (in_tmp / "carried" / CARRIED_FILE).write_text(json.dumps(summary))
+    with pytest.raises(ValueError, match="no dataset_stats .*; train from scratch instead"):
+        restore_run(in_tmp / "carried")
+    assert not train.exists()
+
+
+@pytest.mark.parametrize(("stats", "reference", "expected"), [
+    ({"a": {"mean": [1.0, 2.0]}}, {"a": {"mean": [1.0, 2.0]}}, ("", 0.0)),
+    ({"a": {"mean": [1.0, 2.1]}, "b": {"std": [4.0]}}, {"a": {"mean": [1.0, 2.0]}, "b": {"std": [3.0]}},
+     ("b.std", 1 / 3)),  # a.mean: |2.1 - 2| / 2 = 0.05; b.std: |4 - 3| / 3, relative to the reference's size
+    ({"a": {"mean": [0.0, 1e-9]}}, {"a": {"mean": [0.0, 1.0]}}, ("a.mean", 1.0)),  # scale: the largest entry
+    ({"a": {"mean": [1.0]}}, {"a": {"mean": [1.0], "std": [1.0]}}, ("a.std", float("inf"))),
+    ({"a": {"mean": [1.0, 1.0]}}, {"a": {"mean": [1.0]}}, ("a.mean", float("inf"))),
+])
+def test_largest_stats_difference_by_hand(stats, reference, expected):
+    name, difference = largest_stats_difference(stats, reference)
+    assert name == expected[0] and difference == pytest.approx(expected[1])
 
 
 @pytest.mark.parametrize(("command", "last_line"), [
