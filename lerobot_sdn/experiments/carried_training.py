@@ -6,8 +6,9 @@ reads) and its logs into a folder that is committed; ``restore_run`` puts them b
 says the run lives, so that ``run.py resume`` goes on from that step. The dataset is not carried: it is
 re-recorded from the committed recording's seeds, and the restore refuses a dataset whose statistics differ
 from the carried run's by more than ``STATS_RTOL`` (a recording redone from the same seeds on another CPU gives a
-``stats.json`` that differs in its last digits, and another recording differs by far more). Files over ``MAX_FILE_BYTES`` (the optimizer's moments: twice the weights) travel in
-numbered parts, under the 100 MB a file that Git hosts such as GitHub accept.
+``stats.json`` that differs in its last digits, and another recording differs by far more). Files over
+``MAX_FILE_BYTES`` (the optimizer's moments: twice the weights) travel in numbered parts, under the 100 MB a file
+that Git hosts such as GitHub accept.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
@@ -123,10 +125,18 @@ def carry_run(train_dir: Path, carried: Path, max_file_bytes: int = MAX_FILE_BYT
     return summary
 
 
-def restore_run(carried: Path) -> Path:
+class Restored(NamedTuple):
+    """Where ``restore_run`` put a carried run, and how far the re-recorded dataset's statistics are from the
+    carried run's (``largest_stats_difference``)."""
+
+    train_dir: Path
+    stats_difference: tuple[str, float]
+
+
+def restore_run(carried: Path) -> Restored:
     """Put a carried run back into the folder its config names (relative to the working directory, as lerobot
-    reads it), ``checkpoints/last`` pointing at the carried step; return that folder. Refuses a folder that already
-    holds a checkpoint and a dataset whose statistics differ from the carried run's (ValueError)."""
+    reads it), ``checkpoints/last`` pointing at the carried step. Refuses a folder that already holds a checkpoint
+    and a dataset whose statistics differ from the carried run's (ValueError)."""
     carried = Path(carried)
     summary = json.loads((carried / CARRIED_FILE).read_text())
     train_dir = Path(summary["run"])
@@ -139,7 +149,8 @@ def restore_run(carried: Path) -> Path:
     if STATS_KEY not in summary:
         raise ValueError(f"{carried / CARRIED_FILE}: no {STATS_KEY} (carried by an earlier run.py, which kept only a "
                          "hash that a recording redone on another CPU does not match); train from scratch instead")
-    name, difference = largest_stats_difference(dataset_stats(summary["dataset_root"]), summary[STATS_KEY])
+    stats_difference = largest_stats_difference(dataset_stats(summary["dataset_root"]), summary[STATS_KEY])
+    name, difference = stats_difference
     if difference > STATS_RTOL:
         raise ValueError(f"{stats}: differs from the carried run's dataset ({name} by {difference:.2g} relative, more "
                          f"than {STATS_RTOL:g}: another recording); the run would go on with other data: record it "
@@ -152,4 +163,4 @@ def restore_run(carried: Path) -> Path:
     for name in summary["logs"]:
         destination = train_dir / name if name.startswith("run_meta") else train_dir.parent / name
         shutil.copy2(carried / "logs" / name, destination)
-    return train_dir
+    return Restored(train_dir, stats_difference)

@@ -54,14 +54,7 @@ from lerobot_sdn.experiments.closed_loop import (
     with_dropped_stats,
 )
 from lerobot_sdn.envs.configs import GYM_TASKS
-from lerobot_sdn.experiments.carried_training import (
-    CARRIED_FILE,
-    STATS_KEY,
-    carry_run,
-    dataset_stats,
-    largest_stats_difference,
-    restore_run,
-)
+from lerobot_sdn.experiments.carried_training import CARRIED_FILE, carry_run, restore_run
 from lerobot_sdn.evaluation import parts
 from lerobot_sdn.evaluation.lerobot_eval_hook import CANDIDATES_FILE
 from lerobot_sdn.experiments.aim_modes import (
@@ -386,11 +379,9 @@ def main(argv: list[str] | None = None) -> None:
         if not (args.carried / CARRIED_FILE).exists():
             raise SystemExit(f"--carried {args.carried}: no {CARRIED_FILE}; give a folder run.py carry wrote")
         try:
-            train_dir = restore_run(args.carried)
+            train_dir, (name, difference) = restore_run(args.carried)
         except ValueError as refused:
             raise SystemExit(f"--carried: {refused}") from None
-        summary = json.loads((args.carried / CARRIED_FILE).read_text())
-        name, difference = largest_stats_difference(dataset_stats(summary["dataset_root"]), summary[STATS_KEY])
         print(f"{args.carried} -> {train_dir} at {(train_dir / 'checkpoints' / 'last').readlink()}; the re-recorded "
               f"dataset's statistics within {difference:.2g} of the carried run's (largest: {name}); go on with "
               f"run.py resume --out {train_dir}")

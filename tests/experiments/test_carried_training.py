@@ -59,7 +59,7 @@ def test_the_last_checkpoint_and_the_runs_logs_travel_and_land_where_the_run_liv
     assert sorted(p.name for p in (in_tmp / "carried").iterdir()) == [CARRIED_FILE, "checkpoint", "logs"]
 
     shutil.rmtree(in_tmp / "outputs" / "train")  # the next machine: outputs/ gone, the dataset recorded again
-    restored = restore_run(in_tmp / "carried")
+    restored = restore_run(in_tmp / "carried").train_dir
     assert restored == Path("outputs/train/policy")
     assert (restored / "checkpoints" / "last").readlink() == Path("000001")
     assert (restored / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").read_bytes() == b"weights 000001"
@@ -77,7 +77,7 @@ def test_a_file_over_the_limit_travels_in_parts_no_larger_than_it_and_is_whole_a
     assert parts == ["model.safetensors.part000", "model.safetensors.part001", "model.safetensors.part002"]
     assert [(model / name).stat().st_size for name in parts] == [5, 5, 4]
     shutil.rmtree(train)
-    restored = restore_run(in_tmp / "carried") / "checkpoints" / "last"
+    restored = restore_run(in_tmp / "carried").train_dir / "checkpoints" / "last"
     assert (restored / "pretrained_model" / "model.safetensors").read_bytes() == b"weights 000002"
     assert (restored / "training_state" / "optimizer_state.safetensors").read_bytes() == b"adam 000002"
     assert not list(restored.rglob("*.part*"))
@@ -104,7 +104,9 @@ def test_the_restore_takes_a_recording_redone_on_another_cpu_whose_statistics_di
     shutil.rmtree(train)
     # float64 noise of a re-recording: 0.5 -> 0.5 + 1e-12 (the carried run's stats.json text no longer matches)
     (in_tmp / "outputs" / "dataset" / "meta" / "stats.json").write_text('{"action": {"mean": [0.500000000001]}}')
-    assert restore_run(in_tmp / "carried") == Path("outputs/train/policy")
+    restored = restore_run(in_tmp / "carried")
+    assert restored.train_dir == Path("outputs/train/policy")
+    assert restored.stats_difference == ("action.mean", pytest.approx(2e-12))
 
 
 def test_a_carry_without_its_datasets_statistics_is_refused_with_what_to_do(in_tmp):
