@@ -1,7 +1,8 @@
 """The closed-loop experiment's committed checkpoints: intact, loadable by lerobot alone, unchanged by the plugin.
 
-``dp_tc200`` is what `scripts/demo.sh` runs, ``dp_decoy40`` the decoy experiment's policy; both are what
-docs/closed_loop.md evaluated, and anyone re-running an evaluation on new seeds loads exactly these files.
+``dp_tc200`` is what `scripts/demo.sh` runs, ``dp_decoy40`` the decoy experiment's policy and ``dp_tcd200_wrong30``
+the contaminated-demonstrations policy; all are what docs/closed_loop.md evaluated, and anyone re-running an
+evaluation on new seeds loads exactly these files.
 """
 
 import hashlib
@@ -17,8 +18,9 @@ from lerobot.policies.factory import make_pre_post_processors
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "closed_loop_results"
 CHECKPOINT = RESULTS / "dp_tc200" / "checkpoint"
-COMMITTED = pytest.mark.parametrize("checkpoint", [CHECKPOINT, RESULTS / "dp_decoy40" / "checkpoint"],
-                                    ids=lambda path: path.parent.name)
+COMMITTED = pytest.mark.parametrize(
+    "checkpoint", [CHECKPOINT, *(RESULTS / name / "checkpoint" for name in ("dp_decoy40", "dp_tcd200_wrong30"))],
+    ids=lambda path: path.parent.name)
 IMAGE = "observation.images.top"
 STATE = "observation.state"
 MB = 1e6
