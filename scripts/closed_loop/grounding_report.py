@@ -60,11 +60,14 @@ def complete_arm(results: Path, arm: str) -> Run | None:
 def reading(question: str, runs: dict[str, Run]) -> list[str]:
     """The protocol's tests of ``question`` and the reading it fixed for their outcome."""
     if question.startswith("A."):
-        full, smooth = runs["sdn_full_ddim50"], runs["sdn_smoothness_ddim50"]
+        full, smooth, grounding = (runs[arm] for arm in QUESTIONS[question][0])
         verdict = ("stage 1 adds success to stage 2 at 50 steps" if above(full, smooth) else
                    "stage 2 beats both stages at 50 steps" if above(smooth, full) else
                    "no difference detected at this sample size (the interval says how large one could be)")
-        return [f"Primary A: {success_line(full, smooth)}. Reading: {verdict}."]
+        return [f"Primary A: {success_line(full, smooth)}. Reading: {verdict}.",
+                # the protocol's secondary: stage 1 alone against both, on the 100 seeds it ran (descriptive)
+                *(f"Secondary, descriptive: {success_line(grounding, other)}. "
+                  f"{common_seed_success(grounding, other)}." for other in (smooth, full))]
     if question.startswith("B."):
         real, sham, base = runs["sdn_grounding"], runs["sdn_grounding_sham"], runs["base"]
         if above(real, sham):

@@ -57,6 +57,23 @@ def test_b_reads_no_object_grounding_when_the_sham_does_as_well(tmp_path):
     assert "Reading: stage 1's gain at 10 steps is not object grounding" in b
 
 
+def test_a_reads_the_primary_and_pairs_stage_1_alone_with_both_on_its_100_seeds(tmp_path):
+    n = 300
+    write_arm(tmp_path, "dp_tc200_s40000", "sdn_smoothness_ddim50", [i < 210 for i in range(n)])  # 70%
+    write_arm(tmp_path, "dp_tc200_s40000", "sdn_full_ddim50", [i < 240 for i in range(n)])  # 80%: +30/-0
+    # stage 1 alone on the first 100 seeds, where stage 2 alone and both stages succeed on all 100
+    write_arm(tmp_path, "dp_tc200_s40000", "sdn_grounding_ddim50", [i < 90 for i in range(100)])
+    a = _run(tmp_path).split("## A.")[1].split("## ")[0]
+    assert "Primary A: sdn_full_ddim50 vs sdn_smoothness_ddim50: +10.0 points" in a and "seeds +30/-0 of 300" in a
+    assert "Reading: stage 1 adds success to stage 2 at 50 steps." in a
+    for other in ("sdn_smoothness_ddim50", "sdn_full_ddim50"):
+        assert (f"Secondary, descriptive: sdn_grounding_ddim50 vs {other}: -10.0 points" in a
+                and "seeds +0/-10 of 100" in a)
+        # Wilson by hand: 90/100 0.8852 -+ 0.0596, 100/100 0.9815 -+ 0.0185
+        assert (f"On the 100 seeds both ran: sdn_grounding_ddim50 90/100 (90.0% [82.6, 94.5]), "
+                f"{other} 100/100 (100.0% [96.3, 100.0])." in a)
+
+
 def test_d_states_both_arms_on_the_seeds_both_ran(tmp_path):
     write_arm(tmp_path, "dp_tc200_s41000", "base", [i < 30 or i >= 150 for i in range(200)])  # 30/100 on 0-99
     write_arm(tmp_path, "dp_tc200_s41000", "masked_input", [i < 3 for i in range(100)])
