@@ -60,7 +60,8 @@ def complete_arm(results: Path, arm: str) -> Run | None:
 def reading(question: str, runs: dict[str, Run]) -> list[str]:
     """The protocol's tests of ``question`` and the reading it fixed for their outcome."""
     if question.startswith("A."):
-        full, smooth, grounding = (runs[arm] for arm in QUESTIONS[question][0])
+        full, smooth = runs["sdn_full_ddim50"], runs["sdn_smoothness_ddim50"]
+        grounding = runs["sdn_grounding_ddim50"]
         verdict = ("stage 1 adds success to stage 2 at 50 steps" if above(full, smooth) else
                    "stage 2 beats both stages at 50 steps" if above(smooth, full) else
                    "no difference detected at this sample size (the interval says how large one could be)")
