@@ -19,6 +19,7 @@ from pathlib import Path
 
 from lerobot_sdn.reporting.paired import success_pairs
 from lerobot_sdn.reporting.protocol import (
+    ALPHA,
     above,
     common_seed_success,
     complete_run,
@@ -49,12 +50,14 @@ def primaries(runs: dict[str, Run], modes: dict[str, dict]) -> list[str]:
     shift, full, smooth = modes["sdn_grounding"], runs["sdn_full"], runs["sdn_smoothness"]
     p_shift, p_success = holm([shift["picked_minus_all_p"], success_pairs(full, smooth).p_value])
     low, high = shift["picked_minus_all_ci95"]
-    if low > 0:
+    # the protocol reads the interval, at the family-wise level of the two primaries: an unadjusted interval that
+    # excludes 0 with a Holm-adjusted p above ALPHA is no detected shift
+    if p_shift < ALPHA and low > 0:
         verdict = "stage 1 picks the target's mode more often than the candidates offer it"
-    elif high < 0:
+    elif p_shift < ALPHA and high < 0:
         verdict = "stage 1 picks the target's mode less often than the candidates offer it"
     else:
-        verdict = "no shift of the picks towards either cube is detected"
+        verdict = "no shift of the picks towards either cube is detected at the family-wise level"
     if above(full, smooth, p_success):
         added = "stage 1 adds success to stage 2"
     elif above(smooth, full, p_success):

@@ -2,6 +2,7 @@
 protocol fixed, on hand-built arms and mode summaries; nothing analysed while a piece is missing."""
 
 import json
+import shutil
 from pathlib import Path
 
 import contaminated_report  # scripts/closed_loop/ (tests/conftest.py)
@@ -57,7 +58,19 @@ def test_primaries_are_holm_adjusted_together_and_read_as_fixed(tmp_path):
 def test_a_shift_interval_across_zero_reads_no_shift(tmp_path):
     write_all(tmp_path, grounding_p=0.03)
     write_modes(tmp_path, "sdn_grounding", 0.01, -0.02, 0.04, 0.5)
-    assert "Reading: no shift of the picks towards either cube is detected." in contaminated_report.report(tmp_path)
+    assert ("Reading: no shift of the picks towards either cube is detected at the family-wise level."
+            in contaminated_report.report(tmp_path))
+
+
+def test_a_shift_significant_alone_but_not_after_holm_reads_no_shift(tmp_path):
+    write_all(tmp_path, grounding_p=0.03)
+    # the success primary made null: sdn_smoothness as sdn_full, so McNemar p = 1 and Holm doubles 0.03 to 0.06
+    shutil.rmtree(tmp_path / FOLDER / "sdn_smoothness")
+    write_arm(tmp_path, FOLDER, "sdn_smoothness", [i < 100 for i in range(200)], [100 <= i < 120 for i in range(200)])
+    write_modes(tmp_path, "sdn_smoothness", 0.01, -0.03, 0.05, 0.6)
+    primary_1 = contaminated_report.report(tmp_path).split("\n")[2]
+    assert "shift +0.120 [+0.080, +0.160] over 200 episodes, t-test p = 0.03, Holm-adjusted p = 0.06." in primary_1
+    assert primary_1.endswith("Reading: no shift of the picks towards either cube is detected at the family-wise level.")
 
 
 def test_nothing_is_analysed_while_an_arm_or_a_mode_summary_is_missing(tmp_path):
