@@ -14,10 +14,11 @@ rule).
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 
-from lerobot_sdn.reporting.paired import success_pairs
+from lerobot_sdn.reporting.paired import paired_values, success_pairs
 from lerobot_sdn.reporting.protocol import (
     ALPHA,
     above,
@@ -36,6 +37,9 @@ ARMS = {"base": 200, "sdn_full": 200, "sdn_grounding": 200, "sdn_smoothness": 20
 
 MODED_ARMS = ("sdn_grounding", "sdn_full", "sdn_smoothness")
 MODES_FILE = "cube_modes.json"
+DP_TC200_DIAGNOSTIC = "dp_tc200_s41000"
+"""dp_tc200's own ``base`` (200 seeds) and ``masked_input`` (100) of issue #23's question D: the same measure on a
+policy that does look at its cube."""
 
 
 def shift_line(arm: str, modes: dict) -> str:
@@ -92,6 +96,15 @@ def near_table(modes: dict[str, dict]) -> list[str]:
     return rows
 
 
+def input_sensitivity(policy: str, masked: Run, base: Run) -> str:
+    """Exploratory, added after the runs: how far hiding the target moves the policy's own run. Both arms draw
+    the same noises on the same seed, so a policy that ignores the hidden pixels repeats its run."""
+    hidden, shown = paired_values(masked, base, "jerk_rms")
+    moved = [abs(a - b) for a, b in zip(hidden, shown, strict=True)]
+    return (f"{policy}: per-seed |JerkRMS with the target hidden - without|, median {statistics.median(moved):.5f}, "
+            f"largest {max(moved):.4f}, over {len(moved)} seeds (mean JerkRMS without: {statistics.fmean(shown):.3f})")
+
+
 def report(results: Path) -> str:
     folder = results / FOLDER
     runs = {arm: complete_run(folder / arm, episodes, arm) for arm, episodes in ARMS.items()}
@@ -111,8 +124,14 @@ def report(results: Path) -> str:
         "## Wrong object", "", *wrong_object_lines({arm: runs[arm] for arm in ARMS if arm != "masked_input"}), "",
         "## Does the policy look at the target cube? (seeds 70000-70099)", "",
         paired_report([base, runs["masked_input"]], base), "", common_seed_success(runs["masked_input"], base) + ".",
-        success_line(runs["masked_input"], base) + ".",
+        success_line(runs["masked_input"], base) + ".", "",
+        "## Exploratory, not pre-registered: does hiding the target move the policy at all?", "",
+        input_sensitivity("dp_tcd200_wrong30", runs["masked_input"], base),
     ]
+    dp_tc200 = [complete_run(results / DP_TC200_DIAGNOSTIC / arm, episodes, arm)
+                for arm, episodes in (("masked_input", 100), ("base", 200))]
+    if None not in dp_tc200:
+        sections.append(input_sensitivity("dp_tc200 (question D)", *dp_tc200))
     return "\n".join(sections) + "\n"
 
 

@@ -91,3 +91,27 @@ def run_report(results: Path) -> str:
     out = results / "report.md"
     assert contaminated_report.main(["--results", str(results), "--out", str(out)]) == 0
     return out.read_text()
+
+
+def set_jerk(results: Path, folder: str, arm: str, jerks: list[float]) -> None:
+    info_file = results / folder / arm / "eval_info.json"
+    info = json.loads(info_file.read_text())
+    for row, jerk in zip(info["per_task"][0]["metrics"]["sdn_metrics"]["per_episode"], jerks, strict=True):
+        row["jerk_rms"] = jerk
+    info_file.write_text(json.dumps(info))
+
+
+def test_the_exploratory_input_sensitivity_pairs_seeds_and_adds_dp_tc200_when_its_arms_are_there(tmp_path):
+    write_all(tmp_path, grounding_p=0.03)
+    # hiding the target moves seed i's JerkRMS by 0.001 * i: |differences| 0, 0.001, ..., 0.099, median 0.0495
+    set_jerk(tmp_path, FOLDER, "masked_input", [0.1 + 0.001 * i for i in range(100)])
+    text = contaminated_report.report(tmp_path)
+    assert text.endswith("dp_tcd200_wrong30: per-seed |JerkRMS with the target hidden - without|, median 0.04950, "
+                         "largest 0.0990, over 100 seeds (mean JerkRMS without: 0.100)\n")
+    assert "dp_tc200 (question D)" not in text
+    write_arm(tmp_path, "dp_tc200_s41000", "base", [False] * 200)
+    write_arm(tmp_path, "dp_tc200_s41000", "masked_input", [False] * 100)  # the same JerkRMS on every seed
+    set_jerk(tmp_path, "dp_tc200_s41000", "base", [0.3] * 200)
+    assert contaminated_report.report(tmp_path).endswith(
+        "dp_tc200 (question D): per-seed |JerkRMS with the target hidden - without|, median 0.20000, largest 0.2000, "
+        "over 100 seeds (mean JerkRMS without: 0.300)\n")
